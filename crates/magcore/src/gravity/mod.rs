@@ -1,0 +1,1 @@
+//! gravity (in progress).

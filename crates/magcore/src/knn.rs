@@ -1,0 +1,1 @@
+//! knn (in progress).

@@ -1,0 +1,181 @@
+//! Sliding windows over traces: W samples, a stride, target = position at the last sample.
+//!
+//! Windows never cross a trace boundary: a [`WindowRef`] names one trace and the index of
+//! its last sample.
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::features::FeatureMatrix;
+
+/// Window length and stride, in samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowConfig {
+    /// Samples per window (paper: 200 = 4 s at 50 Hz).
+    pub len: usize,
+    /// Samples between the ends of consecutive windows.
+    pub stride: usize,
+}
+
+impl Default for WindowConfig {
+    fn default() -> Self {
+        WindowConfig { len: 200, stride: 10 }
+    }
+}
+
+impl WindowConfig {
+    /// Checks that both numbers are positive.
+    pub fn check(self) -> Result<Self> {
+        if self.len == 0 {
+            return Err(Error::config("window.len", "must be at least 1"));
+        }
+        if self.stride == 0 {
+            return Err(Error::config("window.stride", "must be at least 1"));
+        }
+        Ok(self)
+    }
+
+    /// Number of windows in a trace of `n` samples: `(n - len) / stride + 1`, or 0.
+    pub fn count(self, n: usize) -> usize {
+        if n < self.len || self.stride == 0 { 0 } else { (n - self.len) / self.stride + 1 }
+    }
+
+    /// Last-sample indices of the windows in a trace of `n` samples.
+    pub fn ends(self, n: usize) -> impl Iterator<Item = usize> {
+        let (len, stride) = (self.len, self.stride.max(1));
+        (0..self.count(n)).map(move |i| i * stride + len - 1)
+    }
+}
+
+/// One window: trace index in its [`SequenceSet`] and the index of its last sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct WindowRef {
+    /// Index of the trace in the set.
+    pub trace: usize,
+    /// Index of the window's last sample (inclusive) in that trace.
+    pub end: usize,
+}
+
+/// Per-trace features and positions, ready to be cut into windows.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SequenceSet {
+    /// Features of each trace.
+    pub features: Vec<FeatureMatrix>,
+    /// Ground-truth (x, y) of each sample of each trace.
+    pub positions: Vec<Vec<[f64; 2]>>,
+    /// Identifier of each trace (for reports and split manifests).
+    pub trace_ids: Vec<String>,
+}
+
+impl SequenceSet {
+    /// Number of traces.
+    pub fn len(&self) -> usize {
+        self.features.len()
+    }
+
+    /// True when there is no trace.
+    pub fn is_empty(&self) -> bool {
+        self.features.is_empty()
+    }
+
+    /// Channels of the features (0 when empty).
+    pub fn channels(&self) -> usize {
+        self.features.first().map_or(0, |f| f.channels)
+    }
+
+    /// Adds one trace's features and positions.
+    pub fn push(&mut self, id: impl Into<String>, features: FeatureMatrix, positions: Vec<[f64; 2]>) -> Result<()> {
+        if features.n_samples != positions.len() {
+            return Err(Error::data(
+                "",
+                format!("{} feature samples but {} positions", features.n_samples, positions.len()),
+            ));
+        }
+        if !self.is_empty() && features.channels != self.channels() {
+            return Err(Error::data("", format!("{} channels, expected {}", features.channels, self.channels())));
+        }
+        self.trace_ids.push(id.into());
+        self.features.push(features);
+        self.positions.push(positions);
+        Ok(())
+    }
+
+    /// All windows of the traces listed in `traces` (all traces when `None`).
+    pub fn windows(&self, cfg: WindowConfig, traces: Option<&[usize]>) -> Vec<WindowRef> {
+        let all: Vec<usize>;
+        let list = match traces {
+            Some(l) => l,
+            None => {
+                all = (0..self.len()).collect();
+                &all
+            }
+        };
+        let mut out = Vec::new();
+        for &trace in list {
+            let n = self.features[trace].n_samples;
+            out.extend(cfg.ends(n).map(|end| WindowRef { trace, end }));
+        }
+        out
+    }
+
+    /// Target (position at the last sample) of each window.
+    pub fn targets(&self, refs: &[WindowRef]) -> Vec<[f64; 2]> {
+        refs.iter().map(|r| self.positions[r.trace][r.end]).collect()
+    }
+
+    /// Writes the windows as a `[refs.len(), channels, len]` row-major buffer into `out`.
+    ///
+    /// `out` is cleared and resized; reusing it across batches avoids allocation.
+    pub fn fill_inputs(&self, refs: &[WindowRef], len: usize, out: &mut Vec<f32>) {
+        let c = self.channels();
+        out.clear();
+        out.reserve(refs.len() * c * len);
+        for r in refs {
+            let f = &self.features[r.trace];
+            let start = r.end + 1 - len;
+            for ch in 0..c {
+                out.extend_from_slice(&f.channel(ch)[start..=r.end]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set() -> SequenceSet {
+        let mut s = SequenceSet::default();
+        for (id, n) in [("a", 10usize), ("b", 7)] {
+            let data = (0..2 * n).map(|i| i as f32).collect();
+            let f = FeatureMatrix { channels: 2, n_samples: n, data };
+            s.push(id, f, (0..n).map(|i| [i as f64, 0.0]).collect()).unwrap();
+        }
+        s
+    }
+
+    #[test]
+    fn windows_never_cross_traces() {
+        let s = set();
+        let cfg = WindowConfig { len: 4, stride: 3 };
+        let w = s.windows(cfg, None);
+        assert_eq!(w.len(), cfg.count(10) + cfg.count(7));
+        assert!(w.iter().all(|r| r.end + 1 >= 4 && r.end < s.features[r.trace].n_samples));
+    }
+
+    #[test]
+    fn target_is_last_sample_position() {
+        let s = set();
+        let w = s.windows(WindowConfig { len: 4, stride: 1 }, Some(&[0]));
+        assert_eq!(s.targets(&w[..1]), vec![[3.0, 0.0]]);
+    }
+
+    #[test]
+    fn fill_inputs_is_channel_major() {
+        let s = set();
+        let w = [WindowRef { trace: 0, end: 3 }];
+        let mut out = Vec::new();
+        s.fill_inputs(&w, 4, &mut out);
+        assert_eq!(out, vec![0.0, 1.0, 2.0, 3.0, 10.0, 11.0, 12.0, 13.0]);
+    }
+}
