@@ -6,6 +6,7 @@
 //! do; [`window`] cuts traces into network windows; [`metrics`] scores positions.
 #![warn(missing_docs)]
 
+pub mod cache;
 pub mod error;
 pub mod features;
 pub mod gravity;
@@ -13,6 +14,7 @@ pub mod io;
 pub mod knn;
 pub mod metrics;
 pub mod normalize;
+pub mod pipeline;
 pub mod resample;
 pub mod rotation;
 pub mod split;

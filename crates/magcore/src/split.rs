@@ -1,1 +1,449 @@
-//! split (in progress).
+//! Train / validation / test splits **by trace**, never by window (windows of one trace
+//! overlap, so splitting them would leak test data into training).
+//!
+//! ```
+//! use magcore::split::Split;
+//! let s = Split::by_fraction(10, 0.7, 0.1, 42).unwrap();
+//! assert_eq!((s.train.len(), s.val.len(), s.test.len()), (7, 1, 2));
+//! let ids: Vec<String> = (0..10).map(|i| format!("t{i}")).collect();
+//! let back = Split::from_manifest(&s.to_manifest(&ids), &ids, "split.json").unwrap();
+//! assert_eq!(back, s);
+//! ```
+use std::collections::HashMap;
+use std::path::Path;
+
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Trace indices of each part (sorted, disjoint).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Split {
+    /// Training traces.
+    pub train: Vec<usize>,
+    /// Validation traces.
+    pub val: Vec<usize>,
+    /// Test traces.
+    pub test: Vec<usize>,
+}
+
+/// The JSON manifest: trace ids of each part.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    train: Vec<String>,
+    val: Vec<String>,
+    test: Vec<String>,
+}
+
+impl Split {
+    /// Shuffles `0..n_traces` with `seed` and cuts it: `round(n·train_frac)` traces for
+    /// training, `round(n·val_frac)` for validation, the rest for test.
+    ///
+    /// Requires `0 < train_frac`, `0 <= val_frac`, `train_frac + val_frac <= 1`. When
+    /// `n >= 3`, every part whose fraction is positive (test: `1 − train − val`) gets at
+    /// least one trace, taken from the largest part. With fewer traces, training is filled
+    /// first, then test, then validation.
+    pub fn by_fraction(
+        n_traces: usize,
+        train_frac: f64,
+        val_frac: f64,
+        seed: u64,
+    ) -> Result<Split> {
+        if n_traces == 0 {
+            return Err(Error::data("", "cannot split zero traces"));
+        }
+        if !(train_frac.is_finite() && train_frac > 0.0 && train_frac <= 1.0) {
+            return Err(Error::config(
+                "split.train",
+                format!("fraction {train_frac} must be in (0, 1]"),
+            ));
+        }
+        if !(val_frac.is_finite() && val_frac >= 0.0 && train_frac + val_frac <= 1.0 + 1e-9) {
+            return Err(Error::config(
+                "split.val",
+                format!(
+                    "fraction {val_frac} must be >= 0 with train + val <= 1 (train is {train_frac})"
+                ),
+            ));
+        }
+        let test_frac = 1.0 - train_frac - val_frac;
+        let n = n_traces;
+        let mut counts = [
+            (n as f64 * train_frac).round() as usize,
+            (n as f64 * val_frac).round() as usize,
+            0,
+        ];
+        counts[0] = counts[0].clamp(1, n);
+        counts[1] = counts[1].min(n - counts[0]);
+        counts[2] = n - counts[0] - counts[1];
+        // Minimum one trace per positive part, in priority order train, test, val.
+        let wanted = [(0, true), (2, test_frac > 1e-9), (1, val_frac > 0.0)];
+        for (part, positive) in wanted {
+            if positive && counts[part] == 0 {
+                let donor = (0..3)
+                    .filter(|&p| p != part)
+                    .max_by_key(|&p| counts[p])
+                    .unwrap_or(0);
+                if counts[donor] > 1 {
+                    counts[donor] -= 1;
+                    counts[part] += 1;
+                }
+            }
+        }
+        let mut idx: Vec<usize> = (0..n).collect();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        for i in (1..n).rev() {
+            let j = rng.random_range(0..=i);
+            idx.swap(i, j);
+        }
+        let mut take = |k: usize| {
+            let mut part: Vec<usize> = idx.drain(..k).collect();
+            part.sort_unstable();
+            part
+        };
+        let train = take(counts[0]);
+        let val = take(counts[1]);
+        let test = take(counts[2]);
+        Ok(Split { train, val, test })
+    }
+
+    /// The MagPIE rule (magpie-format.md §8) for the traces of ONE building, given each
+    /// trace's (live-load flag, trial number N): sort by (live-load, N) (`None < false <
+    /// true`, ties by index); at sorted position i, `i mod 5 == 4` → test, `== 3` →
+    /// validation, else training.
+    ///
+    /// With fewer than 5 traces the rule would give no test trace, so a one-out variant is
+    /// used: the last sorted trace is test (n ≥ 2), the one before it validation (n ≥ 3), the
+    /// rest training. For the full leave-one-trial-out protocol use [`Split::leave_one_out`].
+    pub fn magpie_rule(keys: &[(Option<bool>, u32)]) -> Split {
+        let mut order: Vec<usize> = (0..keys.len()).collect();
+        order.sort_by_key(|&i| (keys[i].0, keys[i].1, i));
+        let n = order.len();
+        let mut s = Split::default();
+        for (pos, &i) in order.iter().enumerate() {
+            let part = if n >= 5 {
+                match pos % 5 {
+                    4 => &mut s.test,
+                    3 => &mut s.val,
+                    _ => &mut s.train,
+                }
+            } else if n >= 2 && pos == n - 1 {
+                &mut s.test
+            } else if n >= 3 && pos == n - 2 {
+                &mut s.val
+            } else {
+                &mut s.train
+            };
+            part.push(i);
+        }
+        s.sort();
+        s
+    }
+
+    /// [`Split::magpie_rule`] applied per building (`buildings[i]` is trace i's building)
+    /// and merged.
+    pub fn magpie_rule_by_building(
+        buildings: &[&str],
+        keys: &[(Option<bool>, u32)],
+    ) -> Result<Split> {
+        if buildings.len() != keys.len() {
+            return Err(Error::data(
+                "",
+                format!("{} buildings for {} traces", buildings.len(), keys.len()),
+            ));
+        }
+        let mut groups: Vec<(&str, Vec<usize>)> = Vec::new();
+        for (i, b) in buildings.iter().enumerate() {
+            match groups.iter_mut().find(|(g, _)| g == b) {
+                Some((_, v)) => v.push(i),
+                None => groups.push((b, vec![i])),
+            }
+        }
+        let mut out = Split::default();
+        for (_, members) in groups {
+            let sub: Vec<_> = members.iter().map(|&i| keys[i]).collect();
+            let s = Split::magpie_rule(&sub);
+            out.train.extend(s.train.iter().map(|&j| members[j]));
+            out.val.extend(s.val.iter().map(|&j| members[j]));
+            out.test.extend(s.test.iter().map(|&j| members[j]));
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Leave-one-trace-out folds: fold k tests trace k and trains on the others (no validation).
+    pub fn leave_one_out(n_traces: usize) -> Vec<Split> {
+        (0..n_traces)
+            .map(|k| Split {
+                train: (0..n_traces).filter(|&i| i != k).collect(),
+                val: Vec::new(),
+                test: vec![k],
+            })
+            .collect()
+    }
+
+    fn sort(&mut self) {
+        self.train.sort_unstable();
+        self.val.sort_unstable();
+        self.test.sort_unstable();
+    }
+
+    /// Checks that the parts are disjoint and index fewer than `n_traces` traces.
+    pub fn check(&self, n_traces: usize) -> Result<()> {
+        let mut seen = vec![false; n_traces];
+        for (name, part) in [
+            ("train", &self.train),
+            ("val", &self.val),
+            ("test", &self.test),
+        ] {
+            for &i in part {
+                match seen.get_mut(i) {
+                    None => {
+                        return Err(Error::data(
+                            "",
+                            format!("{name} names trace {i} of only {n_traces}"),
+                        ));
+                    }
+                    Some(true) => {
+                        return Err(Error::data(
+                            "",
+                            format!("trace {i} is in two parts (again in {name})"),
+                        ));
+                    }
+                    Some(s) => *s = true,
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The split as JSON `{"train": [ids], "val": [ids], "test": [ids]}` with `ids[i]` the
+    /// id of trace i.
+    pub fn to_manifest(&self, ids: &[String]) -> String {
+        let names = |v: &[usize]| {
+            v.iter()
+                .map(|&i| ids.get(i).cloned().unwrap_or_else(|| format!("#{i}")))
+                .collect()
+        };
+        let m = Manifest {
+            train: names(&self.train),
+            val: names(&self.val),
+            test: names(&self.test),
+        };
+        serde_json::to_string_pretty(&m).unwrap_or_default()
+    }
+
+    /// Reads a manifest written by [`Split::to_manifest`] against the trace ids `ids`.
+    /// Traces not listed are left out; unknown or repeated ids are errors naming them.
+    pub fn from_manifest(text: &str, ids: &[String], path: impl AsRef<Path>) -> Result<Split> {
+        let path = path.as_ref();
+        let m: Manifest = serde_json::from_str(text).map_err(|e| {
+            Error::parse(
+                path,
+                e.line() as u64,
+                "a JSON object {\"train\": [ids], \"val\": [ids], \"test\": [ids]}",
+                &e.to_string(),
+            )
+        })?;
+        let index: HashMap<&str, usize> = ids
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (s.as_str(), i))
+            .collect();
+        let mut unknown = Vec::new();
+        let mut resolve = |v: &[String]| -> Vec<usize> {
+            v.iter()
+                .filter_map(|s| {
+                    let i = index.get(s.as_str()).copied();
+                    if i.is_none() {
+                        unknown.push(s.clone());
+                    }
+                    i
+                })
+                .collect()
+        };
+        let mut s = Split {
+            train: resolve(&m.train),
+            val: resolve(&m.val),
+            test: resolve(&m.test),
+        };
+        if !unknown.is_empty() {
+            return Err(Error::data(
+                path,
+                format!(
+                    "unknown trace ids {unknown:?} (the data set has {} traces, e.g. {:?})",
+                    ids.len(),
+                    ids.first()
+                ),
+            ));
+        }
+        s.sort();
+        s.check(ids.len()).map_err(|e| match e {
+            Error::Data { message, .. } => Error::data(path, message),
+            other => other,
+        })?;
+        Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn covers(s: &Split, n: usize) -> bool {
+        let mut all: Vec<usize> = s
+            .train
+            .iter()
+            .chain(&s.val)
+            .chain(&s.test)
+            .copied()
+            .collect();
+        all.sort_unstable();
+        all == (0..n).collect::<Vec<_>>()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn fraction_split_covers_all_traces_without_overlap(n in 1..200usize, train in 0.05..0.95f64, val in 0.0..1.0f64, seed: u64) {
+            let val = val * (1.0 - train) * 0.99;
+            let s = Split::by_fraction(n, train, val, seed).unwrap();
+            prop_assert!(s.check(n).is_ok());
+            prop_assert!(covers(&s, n));
+            if n >= 3 {
+                prop_assert!(!s.train.is_empty() && !s.test.is_empty());
+                prop_assert!(val == 0.0 || !s.val.is_empty());
+            }
+        }
+
+        #[test]
+        fn magpie_rule_covers_all_traces_without_overlap(keys in proptest::collection::vec((proptest::option::of(any::<bool>()), 0..30u32), 0..40)) {
+            let s = Split::magpie_rule(&keys);
+            prop_assert!(s.check(keys.len()).is_ok());
+            prop_assert!(covers(&s, keys.len()));
+            prop_assert_eq!(s.test.is_empty(), keys.len() < 2);
+        }
+    }
+
+    #[test]
+    fn fraction_split_is_deterministic_by_seed() {
+        assert_eq!(
+            Split::by_fraction(50, 0.6, 0.2, 1).unwrap(),
+            Split::by_fraction(50, 0.6, 0.2, 1).unwrap()
+        );
+        assert_ne!(
+            Split::by_fraction(50, 0.6, 0.2, 1).unwrap(),
+            Split::by_fraction(50, 0.6, 0.2, 2).unwrap()
+        );
+    }
+
+    #[test]
+    fn three_traces_give_one_per_part() {
+        let s = Split::by_fraction(3, 0.8, 0.1, 0).unwrap();
+        assert_eq!((s.train.len(), s.val.len(), s.test.len()), (1, 1, 1));
+    }
+
+    #[test]
+    fn bad_fractions_are_config_errors() {
+        for (t, v) in [
+            (0.0, 0.1),
+            (1.2, 0.0),
+            (0.8, 0.3),
+            (0.5, -0.1),
+            (f64::NAN, 0.1),
+        ] {
+            assert!(
+                matches!(Split::by_fraction(10, t, v, 0), Err(Error::Config { .. })),
+                "{t} {v}"
+            );
+        }
+    }
+
+    #[test]
+    fn magpie_rule_sorts_by_live_load_then_trial_number() {
+        // 10 traces given out of order: live-load false N=1..5, then true N=1..5.
+        let keys: Vec<(Option<bool>, u32)> = (0..10)
+            .map(|i| (Some(i % 2 == 0), 5 - (i / 2) as u32))
+            .collect();
+        let s = Split::magpie_rule(&keys);
+        // Sorted positions 3 and 8 -> val, 4 and 9 -> test.
+        // false traces are odd i with N = 5 - i/2: N=4 (pos 3) is i=3, N=5 (pos 4) is i=1.
+        // true traces are even i: N=4 (pos 8) is i=2, N=5 (pos 9) is i=0.
+        assert_eq!(s.val, vec![2, 3]);
+        assert_eq!(s.test, vec![0, 1]);
+        assert_eq!(s.train, vec![4, 5, 6, 7, 8, 9]);
+    }
+
+    #[test]
+    fn small_buildings_hold_out_the_last_trials() {
+        let s = Split::magpie_rule(&[(None, 3), (None, 1), (None, 2), (None, 4)]);
+        assert_eq!(
+            s,
+            Split {
+                train: vec![1, 2],
+                val: vec![0],
+                test: vec![3]
+            }
+        );
+        let folds = Split::leave_one_out(4);
+        assert_eq!(folds.len(), 4);
+        assert!(
+            folds
+                .iter()
+                .all(|f| f.check(4).is_ok() && covers(f, 4) && f.test.len() == 1)
+        );
+    }
+
+    #[test]
+    fn magpie_rule_applies_per_building() {
+        let b = ["a", "b", "a", "a", "a", "a", "b"];
+        let keys: Vec<_> = (0..7).map(|i| (Some(false), i as u32)).collect();
+        let s = Split::magpie_rule_by_building(&b, &keys).unwrap();
+        // a: traces 0,2,3,4,5 -> pos 3 = trace 4 val, pos 4 = trace 5 test; b: 1, 6 -> 6 test.
+        assert_eq!(
+            s,
+            Split {
+                train: vec![0, 1, 2, 3],
+                val: vec![4],
+                test: vec![5, 6]
+            }
+        );
+    }
+
+    #[test]
+    fn manifest_with_unknown_ids_is_an_error_naming_them() {
+        let ids: Vec<String> = ["a", "b", "c"].map(String::from).to_vec();
+        let err = Split::from_manifest(
+            r#"{"train":["a","zz"],"val":[],"test":["c"]}"#,
+            &ids,
+            "m.json",
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("zz") && msg.contains("m.json"), "{msg}");
+        let err = Split::from_manifest(r#"{"train":["a"],"val":["a"],"test":[]}"#, &ids, "m.json")
+            .unwrap_err();
+        assert!(err.to_string().contains("two parts"), "{err}");
+        let err = Split::from_manifest("{\"train\": [}", &ids, "m.json").unwrap_err();
+        assert!(matches!(err, Error::Parse { line: 1, .. }), "{err}");
+    }
+
+    #[test]
+    fn manifest_lists_ids_per_part() {
+        let ids: Vec<String> = ["a", "b", "c"].map(String::from).to_vec();
+        let s = Split {
+            train: vec![0, 2],
+            val: vec![],
+            test: vec![1],
+        };
+        let v: serde_json::Value = serde_json::from_str(&s.to_manifest(&ids)).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"train": ["a", "c"], "val": [], "test": ["b"]})
+        );
+    }
+}

@@ -1,1 +1,26 @@
-pub fn placeholder() {}
+//! magnet-model: the MagNet dilated 1D CNN (and CNN / LSTM baselines) on burn's pure-Rust
+//! CPU backend, with training ([`train`]), run-directory artifacts ([`artifact`]) and
+//! inference ([`Localizer`], [`StreamLocator`]).
+//!
+//! Every network maps `[batch, channels, time]` feature windows to `[batch, 2]`, the
+//! normalised (x, y) at the window's last sample; the [`magcore::normalize::Normalizer`]
+//! stored with the weights turns it into metres.
+#![warn(missing_docs)]
+
+pub mod artifact;
+pub mod baselines;
+pub mod bench;
+pub mod conv;
+pub mod error;
+pub mod localizer;
+pub mod magnet;
+pub mod network;
+#[cfg(test)]
+pub(crate) mod testutil;
+pub mod train;
+
+pub use error::{ModelError, Result};
+pub use localizer::{Localizer, StreamLocator};
+pub use magnet::{ConvLayer, MagNet, MagNetConfig};
+pub use network::{Arch, Network, NetworkConfig};
+pub use train::{EpochReport, Loss, Schedule, TrainConfig, TrainOutcome, train};

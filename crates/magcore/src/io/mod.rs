@@ -1,1 +1,420 @@
-//! io (in progress).
+//! Readers: MagPIE trial folders, ILC 2.0 trace files and a plain CSV, all returning
+//! [`Trace`]s on a uniform clock.
+//!
+//! [`read`] takes a file or a directory, detects its format (or uses
+//! [`ReadOptions::format`]) and returns a [`DataSet`]: the traces plus a [`ReadReport`] of
+//! warnings, repairs (rows dropped, headers skipped, ...) and the units found. Each format
+//! module also parses from memory (`magpie::parse_stream`, `ilc::parse_bytes`,
+//! `csv::parse_str`), which is what the fuzz tests call.
+//!
+//! ```no_run
+//! use magcore::io::{read, ReadOptions};
+//! let data = read("../shared/data/ilc20/site2/F6".as_ref(), &ReadOptions::default())?;
+//! let summary = magcore::io::summary::summarize(&data.traces);
+//! println!("{} traces, {:.2} min", summary.traces, summary.minutes);
+//! # Ok::<(), magcore::Error>(())
+//! ```
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::resample::DEFAULT_MAX_GAP_S;
+use crate::trace::{DEFAULT_RATE_HZ, Trace};
+
+pub mod csv;
+pub mod ilc;
+pub mod magpie;
+pub mod summary;
+
+pub use magpie::MagpieOptions;
+pub use summary::{GroupSummary, Summary, summarize};
+
+/// Input format of [`read`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// Detect from the path: MagPIE folder, ILC trace, or `.csv`.
+    #[default]
+    Auto,
+    /// MagPIE `Output_{accel,gyro,mag,gt}<N>.txt` trial folders.
+    Magpie,
+    /// ILC 2.0 trace files (`path_data_files/*.txt`).
+    Ilc,
+    /// The plain CSV of [`csv`].
+    Csv,
+}
+
+impl FromStr for Format {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Format::Auto),
+            "magpie" => Ok(Format::Magpie),
+            "ilc" | "ilc20" => Ok(Format::Ilc),
+            "csv" => Ok(Format::Csv),
+            _ => Err(Error::config(
+                "format",
+                format!("unknown format {s:?}; use auto, magpie, ilc or csv"),
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Format::Auto => "auto",
+            Format::Magpie => "magpie",
+            Format::Ilc => "ilc",
+            Format::Csv => "csv",
+        })
+    }
+}
+
+/// Options of [`read`] (serde: all keys optional, unknown keys rejected).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReadOptions {
+    /// Format, or [`Format::Auto`].
+    pub format: Format,
+    /// Uniform output rate in Hz (default 50).
+    pub rate_hz: f64,
+    /// Longest step in any stream, in seconds, that interpolation bridges; longer steps split
+    /// the recording into segments (default 0.2).
+    pub max_gap_s: f64,
+    /// Segments with fewer resampled samples are dropped with a warning (default 2).
+    pub min_samples: usize,
+    /// MagPIE-specific options (exclusions, overrides, units).
+    pub magpie: MagpieOptions,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        ReadOptions {
+            format: Format::Auto,
+            rate_hz: DEFAULT_RATE_HZ,
+            max_gap_s: DEFAULT_MAX_GAP_S,
+            min_samples: 2,
+            magpie: MagpieOptions::default(),
+        }
+    }
+}
+
+impl ReadOptions {
+    /// Checks the numeric settings.
+    pub fn check(&self) -> Result<()> {
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 10_000.0) {
+            return Err(Error::config(
+                "rate_hz",
+                format!("{} is not in (0, 10000] Hz", self.rate_hz),
+            ));
+        }
+        if !(self.max_gap_s.is_finite() && self.max_gap_s > 0.0) {
+            return Err(Error::config(
+                "max_gap_s",
+                format!("{} is not a positive number of seconds", self.max_gap_s),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What a reader noticed and repaired.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ReadReport {
+    /// Human-readable warnings (each also logged with `tracing::warn!`).
+    pub warnings: Vec<String>,
+    /// Repair counters, e.g. `duplicate_rows_dropped`, `non_increasing_timestamps_dropped`,
+    /// `header_lines_skipped`, `extra_column_rows`, `incomplete_trials`, `excluded_trials`.
+    pub repairs: BTreeMap<String, usize>,
+    /// Distinct unit descriptions found (e.g. `time=s accel=m/s2 gyro=rad/s mag=uT pos=m`).
+    pub units: Vec<String>,
+    /// One row per trial or trace file read: the table of doc §7 (building, platform,
+    /// live loads, N, duration, per-stream rates, gaps, path length).
+    pub trials: Vec<TrialReport>,
+    /// Files read.
+    pub files: usize,
+    /// Bytes read.
+    pub bytes: u64,
+}
+
+impl ReadReport {
+    /// Records a warning.
+    pub fn warn(&mut self, msg: impl Into<String>) {
+        let msg = msg.into();
+        tracing::warn!("{msg}");
+        self.warnings.push(msg);
+    }
+
+    /// Adds `n` to the repair counter `key` (nothing when `n == 0`).
+    pub fn repair(&mut self, key: &str, n: usize) {
+        if n > 0 {
+            *self.repairs.entry(key.to_string()).or_insert(0) += n;
+        }
+    }
+
+    /// Records a units description once.
+    pub fn add_units(&mut self, units: &str) {
+        if !self.units.iter().any(|u| u == units) {
+            self.units.push(units.to_string());
+        }
+    }
+
+    /// Adds everything of `other` to `self`.
+    pub fn merge(&mut self, other: ReadReport) {
+        self.warnings.extend(other.warnings);
+        for (k, v) in other.repairs {
+            *self.repairs.entry(k).or_insert(0) += v;
+        }
+        for u in other.units {
+            self.add_units(&u);
+        }
+        self.trials.extend(other.trials);
+        self.files += other.files;
+        self.bytes += other.bytes;
+    }
+}
+
+/// What one trial (MagPIE) or trace file (ILC) held before resampling.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TrialReport {
+    /// Trial directory or trace file.
+    pub source: String,
+    /// Building or site.
+    pub building: String,
+    /// Floor, when known.
+    pub floor: Option<String>,
+    /// Platform (`handheld`, `robot`, `unknown`).
+    pub platform: String,
+    /// Live loads, when known.
+    pub live_loads: Option<bool>,
+    /// Trial number or trace id.
+    pub trial: String,
+    /// Ground-truth time span, seconds.
+    pub duration_s: f64,
+    /// Ground-truth path length in the (x, y) plane, metres.
+    pub path_m: f64,
+    /// Measured rate per stream (median 1/Δt; ILC `mag`: (rows - 1) / span), Hz.
+    pub rates_hz: BTreeMap<String, f64>,
+    /// Steps longer than `max_gap_s` over all sensor streams.
+    pub gaps: usize,
+    /// Traces produced (segments after gap splitting).
+    pub segments: usize,
+}
+
+/// Number of steps longer than `max_gap_s` in a time list.
+pub(crate) fn count_gaps(t_s: &[f64], max_gap_s: f64) -> usize {
+    t_s.windows(2).filter(|w| w[1] - w[0] > max_gap_s).count()
+}
+
+/// Traces read from one path, with the report of the reading.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DataSet {
+    /// The traces, in path order (then trial and segment order).
+    pub traces: Vec<Trace>,
+    /// Warnings, repairs and units.
+    pub report: ReadReport,
+}
+
+/// Reads a file or directory in `opts.format` (detected when [`Format::Auto`]).
+///
+/// Auto-detection: a directory holding `Output_{accel,gyro,mag,gt}<N>.txt` files (at any
+/// depth) is MagPIE; a `.txt` file, or a directory of `.txt` files, whose text looks like an
+/// ILC trace (`#\tstartTime` header or `\tTYPE_` rows) is ILC; a `.csv` file or a directory
+/// of them is CSV. Anything else is an error naming the formats tried.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    opts.check()?;
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    let format = match opts.format {
+        Format::Auto => detect(path, meta.is_dir())?,
+        f => f,
+    };
+    tracing::debug!(path = %path.display(), %format, "reading");
+    match format {
+        Format::Magpie => magpie::read(path, opts),
+        Format::Ilc => ilc::read(path, opts),
+        Format::Csv => csv::read(path, opts),
+        Format::Auto => Err(Error::data(path, "format detection failed")),
+    }
+}
+
+/// Detects the format of a path (see [`read`]).
+pub fn detect(path: &Path, is_dir: bool) -> Result<Format> {
+    if !is_dir {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase());
+        if ext.as_deref() == Some("csv") {
+            return Ok(Format::Csv);
+        }
+        if ilc::looks_like_ilc_file(path) {
+            return Ok(Format::Ilc);
+        }
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if magpie::match_file_name(name).is_some() {
+            return Err(Error::data(
+                path,
+                "this is one MagPIE stream file; pass the directory holding the trial's four files",
+            ));
+        }
+        return Err(Error::data(
+            path,
+            "not a recognised file: tried magpie (directory), ilc (trace .txt), csv (.csv)",
+        ));
+    }
+    let files = walk_files(path)?;
+    if files.iter().any(|f| {
+        f.file_name()
+            .and_then(|n| n.to_str())
+            .and_then(magpie::match_file_name)
+            .is_some()
+    }) {
+        return Ok(Format::Magpie);
+    }
+    if files
+        .iter()
+        .any(|f| has_ext(f, "txt") && ilc::looks_like_ilc_file(f))
+    {
+        return Ok(Format::Ilc);
+    }
+    if files.iter().any(|f| has_ext(f, "csv")) {
+        return Ok(Format::Csv);
+    }
+    Err(Error::data(
+        path,
+        "no readable data found: tried magpie (Output_<stream><N>.txt), ilc (trace .txt with TYPE_ rows), csv (*.csv)",
+    ))
+}
+
+/// True when the file name ends in `.ext` (case-insensitive).
+pub(crate) fn has_ext(path: &Path, ext: &str) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case(ext))
+}
+
+/// All regular files below `root` (recursively, symlinked directories not followed), sorted.
+pub(crate) fn walk_files(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        let entries = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))?;
+        for entry in entries {
+            let entry = entry.map_err(|e| Error::io(&dir, e))?;
+            let ft = entry.file_type().map_err(|e| Error::io(entry.path(), e))?;
+            if ft.is_dir() {
+                stack.push(entry.path());
+            } else if ft.is_file() || (ft.is_symlink() && entry.path().is_file()) {
+                out.push(entry.path());
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Reads a whole file.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_parses_its_four_names() {
+        assert_eq!("auto".parse::<Format>().unwrap(), Format::Auto);
+        assert_eq!("MagPIE".parse::<Format>().unwrap(), Format::Magpie);
+        assert_eq!("ilc".parse::<Format>().unwrap(), Format::Ilc);
+        assert_eq!("csv".parse::<Format>().unwrap(), Format::Csv);
+        assert!(
+            "hdf5"
+                .parse::<Format>()
+                .unwrap_err()
+                .to_string()
+                .contains("auto, magpie, ilc or csv")
+        );
+    }
+
+    #[test]
+    fn options_reject_bad_rates() {
+        let o = ReadOptions {
+            rate_hz: 0.0,
+            ..Default::default()
+        };
+        assert!(o.check().is_err());
+        let o = ReadOptions {
+            max_gap_s: f64::NAN,
+            ..Default::default()
+        };
+        assert!(o.check().is_err());
+        assert!(ReadOptions::default().check().is_ok());
+    }
+
+    #[test]
+    fn options_deserialize_with_defaults_and_reject_typos() {
+        let o: ReadOptions = serde_json::from_str(r#"{"format":"ilc","rate_hz":100.0}"#).unwrap();
+        assert_eq!(
+            (o.format, o.rate_hz, o.max_gap_s),
+            (Format::Ilc, 100.0, DEFAULT_MAX_GAP_S)
+        );
+        assert_eq!(o.magpie, MagpieOptions::default());
+        let e = serde_json::from_str::<ReadOptions>(r#"{"rate":100.0}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field"), "{e}");
+    }
+
+    #[test]
+    fn unknown_directory_names_the_formats_tried() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("notes.md"), "hello").unwrap();
+        let err = read(dir.path(), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("magpie") && err.contains("ilc") && err.contains("csv"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn unknown_file_names_the_formats_tried() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.txt");
+        std::fs::write(&p, "1 2 3\n").unwrap();
+        let err = read(&p, &ReadOptions::default()).unwrap_err().to_string();
+        assert!(
+            err.contains("magpie") && err.contains("ilc") && err.contains("csv"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn missing_path_is_an_io_error_naming_it() {
+        let err = read(Path::new("/nonexistent/zzz"), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/nonexistent/zzz"), "{err}");
+    }
+
+    #[test]
+    fn report_merge_adds_counters() {
+        let mut a = ReadReport::default();
+        a.repair("x", 2);
+        let mut b = ReadReport::default();
+        b.repair("x", 3);
+        b.repair("y", 0);
+        b.add_units("u");
+        a.merge(b);
+        assert_eq!(a.repairs.get("x"), Some(&5));
+        assert!(!a.repairs.contains_key("y"));
+        assert_eq!(a.units, vec!["u".to_string()]);
+    }
+}

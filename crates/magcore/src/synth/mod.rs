@@ -1,1 +1,280 @@
-//! synth (in progress).
+//! Synthetic buildings, magnetic fields and hand-held walks, standing in for MagPIE.
+//!
+//! [`generate`] builds a [`Building`] (corridor graph and steel), its [`Field`] (Earth field
+//! plus a curl- and divergence-free anomaly), and `walks` hand-held walks recorded by a
+//! simulated phone at 50 Hz. The physics and its numbers are in
+//! `docs/synthetic-data-physics.md`; [`write_magpie`] writes the result in MagPIE's layout.
+//!
+//! Presets (sizes measured with their default seeds; see [`Preset`]):
+//!
+//! | preset | footprint | corridor network | walks | data |
+//! |---|---|---|---|---|
+//! | `sim-csl` | 40 x 25 m | about 160 m | 24 x 60-90 s | about 30 min, 2 km |
+//! | `sim-talbot` | 70 x 40 m | about 320 m | 28 x 60-90 s | about 35 min, 2.3 km |
+//! | `sim-loomis` | 110 x 60 m | about 620 m | 30 x 75-105 s | about 45 min, 3 km |
+//!
+//! Each trace has `meta.dataset = "synth"`, `meta.building` = the config name,
+//! `meta.platform = "handheld"`, `meta.trial` = the walk index, 50 Hz, the true position
+//! (`pos_m`, `z_m`) and the true attitude (`world_from_device`).
+//!
+//! ```
+//! use magcore::synth::{generate, Preset};
+//! let mut cfg = Preset::SimCsl.config();
+//! cfg.walks = 2;
+//! cfg.walk_duration_s = [10.0, 10.0];
+//! let data = generate(&cfg, 1).unwrap();
+//! assert_eq!(data.traces.len(), 2);
+//! assert_eq!(data.traces[0].len(), 500);
+//! ```
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+
+use crate::error::{Error, Result};
+use crate::trace::{Trace, TraceMeta};
+
+pub mod building;
+pub mod config;
+pub mod field;
+pub mod magpie_writer;
+pub mod presets;
+pub mod sensor;
+pub mod walk;
+
+pub use building::{Building, BuildingParams, Corridor};
+pub use config::SynthConfig;
+pub use field::{Dipole, FeatureScale, Field, FieldParams};
+pub use magpie_writer::write_magpie;
+pub use presets::Preset;
+pub use sensor::{InertialSensorParams, MagSensorParams, SensorModel, SensorParams};
+pub use walk::{Pose, WalkParams, WalkTruth};
+
+/// Version of the generator: bumped whenever the same config and seed give different data.
+pub const GENERATOR_VERSION: u32 = 1;
+
+/// Output sample rate, Hz.
+pub const RATE_HZ: f64 = 50.0;
+
+/// The random generator used throughout the simulator.
+pub(crate) type SimRng = rand_pcg::Pcg64Mcg;
+
+/// A generated data set.
+#[derive(Debug, Clone)]
+pub struct SynthData {
+    /// The configuration used.
+    pub config: SynthConfig,
+    /// The seed used.
+    pub seed: u64,
+    /// The building.
+    pub building: Building,
+    /// The magnetic field of the building.
+    pub field: Field,
+    /// One trace per walk, in walk order.
+    pub traces: Vec<Trace>,
+}
+
+impl SynthData {
+    /// The magnetic field (static part).
+    pub fn field(&self) -> &Field {
+        &self.field
+    }
+
+    /// |B| of the static field on a grid at height `z`; see [`Field::magnitude_grid`].
+    pub fn magnitude_grid(
+        &self,
+        x0: f64,
+        x1: f64,
+        y0: f64,
+        y1: f64,
+        res_m: f64,
+        z: f64,
+    ) -> (usize, usize, Vec<f64>) {
+        self.field.magnitude_grid(x0, x1, y0, y1, res_m, z)
+    }
+}
+
+/// Independent RNG stream `k` of `seed`.
+fn stream(seed: u64, k: u64) -> SimRng {
+    SimRng::seed_from_u64(seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17))
+}
+
+/// Generates the data set of `cfg` with `seed` (deterministic: same inputs, same data).
+pub fn generate(cfg: &SynthConfig, seed: u64) -> Result<SynthData> {
+    cfg.validate()?;
+    let building = Building::generate(&cfg.name, &cfg.building, &mut stream(seed, 1))?;
+    let field = Field::new(&cfg.field, &building, &mut stream(seed, 2))?;
+    let n = cfg.walks;
+    let threads = std::thread::available_parallelism()
+        .map(|t| t.get())
+        .unwrap_or(1)
+        .clamp(1, 4)
+        .min(n);
+    let mut slots: Vec<Option<Result<Trace>>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let (building, field) = (&building, &field);
+                scope.spawn(move || {
+                    (t..n)
+                        .step_by(threads)
+                        .map(|i| (i, walk_trace(cfg, building, field, seed, i)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            match h.join() {
+                Ok(results) => {
+                    for (i, r) in results {
+                        slots[i] = Some(r);
+                    }
+                }
+                Err(_) => tracing::error!("a walk simulation thread panicked"),
+            }
+        }
+    });
+    let mut traces = Vec::with_capacity(n);
+    for (i, s) in slots.into_iter().enumerate() {
+        match s {
+            Some(r) => traces.push(r?),
+            None => return Err(Error::data("", format!("walk {i} was not simulated"))),
+        }
+    }
+    let minutes: f64 = traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
+    tracing::info!(building = %cfg.name, seed, walks = n, minutes, "synthetic data generated");
+    Ok(SynthData {
+        config: cfg.clone(),
+        seed,
+        building,
+        field,
+        traces,
+    })
+}
+
+/// The field of `session` along `pos`: exact at every `stride`-th sample, Catmull-Rom
+/// interpolated in between (exact everywhere for `stride <= 1`).
+pub(crate) fn field_along(
+    field: &Field,
+    pos: &[Vector3<f64>],
+    session: usize,
+    stride: usize,
+) -> Vec<Vector3<f64>> {
+    let n = pos.len();
+    if stride <= 1 || n < 2 * stride + 2 {
+        return pos
+            .iter()
+            .map(|p| field.b_ut_session(*p, session))
+            .collect();
+    }
+    let knots: Vec<Vector3<f64>> = (0..n)
+        .step_by(stride)
+        .map(|i| field.b_ut_session(pos[i], session))
+        .collect();
+    let last = (knots.len() - 1) * stride;
+    let knot = |j: isize| -> Vector3<f64> {
+        let m = knots.len() as isize;
+        if j < 0 {
+            knots[0] * 2.0 - knots[1]
+        } else if j >= m {
+            knots[(m - 1) as usize] * 2.0 - knots[(m - 2) as usize]
+        } else {
+            knots[j as usize]
+        }
+    };
+    let mut out = Vec::with_capacity(n);
+    for (i, p) in pos.iter().enumerate() {
+        if i > last {
+            out.push(field.b_ut_session(*p, session));
+            continue;
+        }
+        let (j, r) = ((i / stride) as isize, i % stride);
+        if r == 0 {
+            out.push(knots[j as usize]);
+            continue;
+        }
+        let u = r as f64 / stride as f64;
+        let (p0, p1, p2, p3) = (knot(j - 1), knot(j), knot(j + 1), knot(j + 2));
+        let (u2, u3) = (u * u, u * u * u);
+        out.push(
+            (p1 * 2.0
+                + (p2 - p0) * u
+                + (p0 * 2.0 - p1 * 5.0 + p2 * 4.0 - p3) * u2
+                + (p1 * 3.0 - p0 - p2 * 3.0 + p3) * u3)
+                * 0.5,
+        );
+    }
+    out
+}
+
+/// Simulates walk `i` and records it with the phone's sensors.
+fn walk_trace(
+    cfg: &SynthConfig,
+    building: &Building,
+    field: &Field,
+    seed: u64,
+    i: usize,
+) -> Result<Trace> {
+    let mut rng = stream(seed, 1000 + i as u64);
+    let [d0, d1] = cfg.walk_duration_s;
+    let duration = d0 + (d1 - d0) * rng.random::<f64>();
+    let n_out = (duration * RATE_HZ).round() as usize;
+    let truth = walk::simulate(building, &cfg.walk, n_out, &mut rng)?;
+    let sensor = SensorModel::draw(&cfg.sensor, cfg.ideal_sensors, &mut rng);
+    let sessions = field.sessions();
+    let session = if sessions > 0 {
+        i * sessions / cfg.walks.max(1)
+    } else {
+        0
+    };
+    let b_world = field_along(field, &truth.pos_m, session, cfg.field_eval_stride);
+    let mut mag = Vec::with_capacity(n_out);
+    let mut acc = Vec::with_capacity(n_out);
+    let mut gyro = Vec::with_capacity(n_out);
+    for (k, (q, b_w)) in truth.world_from_device.iter().zip(&b_world).enumerate() {
+        mag.push(sensor.magnetometer(q.inverse_transform_vector(b_w), &mut rng));
+        acc.push(sensor.accelerometer(truth.specific_force_ms2[k], &mut rng));
+        gyro.push(sensor.gyroscope(truth.body_rate_rads[k], &mut rng));
+    }
+    let meta = TraceMeta {
+        dataset: "synth".to_string(),
+        building: cfg.name.clone(),
+        trial: i.to_string(),
+        platform: "handheld".to_string(),
+        device: Some(
+            if cfg.ideal_sensors {
+                "simulated ideal phone"
+            } else {
+                "simulated phone"
+            }
+            .to_string(),
+        ),
+        live_loads: if sessions > 0 {
+            Some(
+                building
+                    .live_loads
+                    .get(session)
+                    .is_some_and(|s| !s.is_empty()),
+            )
+        } else {
+            Some(false)
+        },
+        source: format!("synth:{}:seed={seed}:v{GENERATOR_VERSION}", cfg.name),
+        units: "mag=uT accel=m/s2 gyro=rad/s time=s".to_string(),
+        ..Default::default()
+    };
+    let trace = Trace {
+        meta,
+        rate_hz: RATE_HZ,
+        t_s: (0..n_out).map(|k| k as f64 / RATE_HZ).collect(),
+        mag_ut: mag,
+        acc_ms2: acc,
+        gyro_rads: Some(gyro),
+        pos_m: truth.pos_m.iter().map(|p| [p.x, p.y]).collect(),
+        z_m: Some(truth.pos_m.iter().map(|p| p.z).collect()),
+        world_from_device: Some(truth.world_from_device),
+    };
+    trace.validate()?;
+    Ok(trace)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,318 @@
+//! Command-line arguments (clap). Names and flags listed in the issues are a contract.
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// magcli: magnetic indoor positioning with MagNet (CNN regression on magnetometer windows).
+#[derive(Debug, Parser)]
+#[command(name = "magcli", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// More log output on stderr (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// No progress bars and only errors on stderr.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// What a data set holds: traces, samples, minutes, metres walked, rate, units.
+    ///
+    /// Example: magcli info --data ../shared/data/ilc20 --json
+    Info(InfoArgs),
+    /// Generate a synthetic building and hand-held walks, written in the MagPIE layout.
+    ///
+    /// Example: magcli synth --preset sim-csl --out data/sim-csl
+    Synth(SynthArgs),
+    /// Read a data set once (resample, gravity, features, split) into a compact cache.
+    ///
+    /// Example: magcli prep --building sim-csl --out prep/sim-csl --features inv
+    Prep(PrepArgs),
+    /// Train a network and report the test error beside the mean-position guess.
+    ///
+    /// Example: magcli train --building sim-csl --features inv --model s --out runs/csl-inv
+    Train(TrainArgs),
+    /// Evaluate a trained model on its test split or on other data, optionally rotated.
+    ///
+    /// Example: magcli eval --model runs/csl-inv --rotation random:5 --json
+    Eval(EvalArgs),
+    /// Predict positions for every window of a data set (or a stream on stdin).
+    ///
+    /// Example: magcli predict --model runs/csl-inv --data walk.csv --out positions.csv
+    Predict(PredictArgs),
+    /// Run the paper's rotation experiments over a grid of angles.
+    ///
+    /// Example: magcli sweep --building sim-csl --sigmas 0,5,10 --out sweeps/csl
+    Sweep(SweepArgs),
+    /// Draw figures (PNG or SVG by the output's extension) from what other commands wrote.
+    ///
+    /// Example: magcli plot cdf --input runs/csl-inv/test_errors.csv --out cdf.png
+    Plot(PlotArgs),
+    /// Measure inference latency/throughput and training throughput of MagNet.
+    ///
+    /// Example: magcli bench --model s --threads 2 --json
+    Bench(BenchArgs),
+}
+
+/// Where the data come from: a built-in synthetic building or a path.
+#[derive(Debug, Clone, Args)]
+pub struct DataArgs {
+    /// Built-in synthetic building (sim-csl, sim-talbot, sim-loomis), or with --data pointing
+    /// to a MagPIE copy one of its buildings (csl, talbot, loomis).
+    #[arg(long, value_name = "NAME", required_unless_present = "data")]
+    pub building: Option<String>,
+    /// A data set on disk: a MagPIE folder, ILC 2.0 floor(s), a CSV trace, or a `magcli prep` cache.
+    #[arg(long, value_name = "PATH")]
+    pub data: Option<PathBuf>,
+    /// Format of --data [default: auto].
+    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
+    pub format: String,
+    /// Folder where generated synthetic buildings are cached [default: data/cache].
+    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+}
+
+/// `magcli info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// A data set on disk (MagPIE folder, ILC floor(s), CSV trace).
+    #[arg(long, value_name = "PATH", required_unless_present = "building")]
+    pub data: Option<PathBuf>,
+    /// Or a built-in synthetic building (sim-csl, sim-talbot, sim-loomis).
+    #[arg(long, value_name = "NAME", conflicts_with = "data")]
+    pub building: Option<String>,
+    /// Format of --data.
+    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
+    pub format: String,
+    /// Machine-readable JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Folder where generated synthetic buildings are cached [default: data/cache].
+    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+}
+
+/// `magcli synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Preset: sim-csl, sim-talbot or sim-loomis.
+    #[arg(long, value_name = "NAME")]
+    pub preset: String,
+    /// Output folder (MagPIE layout plus building.json and map.png).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed [default: the preset's own].
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// A TOML file overriding the preset's generator settings.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+}
+
+/// `magcli prep`.
+#[derive(Debug, Args)]
+pub struct PrepArgs {
+    #[command(flatten)]
+    pub source: DataArgs,
+    /// Output folder of the cache.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Feature sets to precompute, comma-separated.
+    #[arg(long, value_name = "inv,raw", default_value = "inv,raw")]
+    pub features: String,
+    /// Split by trace: `auto` (MagPIE rule for MagPIE, else 70/15/15 by seed),
+    /// `FRACTION:TRAIN:VAL` (e.g. fraction:0.7:0.15) or a manifest JSON file.
+    #[arg(long, value_name = "SPEC", default_value = "auto")]
+    pub split: String,
+    /// Seed of the split.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `magcli train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub source: DataArgs,
+    /// Input features: inv = (|M|, M·g), rotation invariant; raw = (Mx, My, Mz).
+    #[arg(long, value_name = "inv|raw")]
+    pub features: Option<String>,
+    /// Network: s = MagNetS, xl = MagNetXL, cnn = plain CNN baseline, lstm = LSTM baseline
+    /// [default: s].
+    #[arg(long, value_name = "s|xl|cnn|lstm")]
+    pub model: Option<String>,
+    /// Maximum epochs (early stopping may end sooner) [default: 30].
+    #[arg(long, value_name = "N")]
+    pub epochs: Option<usize>,
+    /// Rotation of the training data: none, fixed:AXIS:DEG (AXIS x|y|z|all) or
+    /// random:SIGMA_DEG[:PERIOD_S] [default: none].
+    #[arg(long, value_name = "SPEC")]
+    pub train_rotation: Option<String>,
+    /// Redraw random training rotations every epoch (augmentation) instead of once.
+    #[arg(long)]
+    pub redraw_rotation: bool,
+    /// TOML experiment file; flags given here override it.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Run directory [default: runs/<building>-<features>-<model>-<seed>].
+    #[arg(long, value_name = "RUN_DIR")]
+    pub out: Option<PathBuf>,
+    /// Seed of split, initialisation and shuffling [default: 0].
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Continue a killed or interrupted run from its last checkpoint.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["building", "data", "out"])]
+    pub resume: Option<PathBuf>,
+    /// Batch size [default: 64].
+    #[arg(long, value_name = "N")]
+    pub batch_size: Option<usize>,
+    /// Learning rate [default: 0.001].
+    #[arg(long, value_name = "LR")]
+    pub lr: Option<f64>,
+    /// Window stride of the training windows in samples [default: 10].
+    #[arg(long, value_name = "N")]
+    pub stride: Option<usize>,
+    /// Machine-readable JSON (the metrics) on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `magcli eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Run directory written by `magcli train`.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub model: PathBuf,
+    /// Evaluate on this data instead of the run's test split.
+    #[arg(long, value_name = "PATH", conflicts_with = "building")]
+    pub data: Option<PathBuf>,
+    /// Evaluate on the test split of this building (default: the run's own).
+    #[arg(long, value_name = "NAME")]
+    pub building: Option<String>,
+    /// Format of --data.
+    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
+    pub format: String,
+    /// Rotation of the test data: none, fixed:AXIS:DEG or random:SIGMA_DEG[:PERIOD_S].
+    #[arg(long, value_name = "SPEC", default_value = "none")]
+    pub rotation: String,
+    /// Seed of random test rotations.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+    /// The features you expect the model to take; a model trained on others is an error.
+    #[arg(long, value_name = "inv|raw")]
+    pub features: Option<String>,
+    /// Machine-readable JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Folder where generated synthetic buildings are cached.
+    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+}
+
+/// `magcli predict`.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Run directory written by `magcli train`.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub model: PathBuf,
+    /// Data to locate (every trace); not used with --stream.
+    #[arg(long, value_name = "PATH", required_unless_present = "stream")]
+    pub data: Option<PathBuf>,
+    /// Format of --data.
+    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
+    pub format: String,
+    /// Output CSV: trace, time, x, y, and the truth where known [default: stdout].
+    #[arg(long, value_name = "positions.csv")]
+    pub out: Option<PathBuf>,
+    /// Samples between predictions [default: the model's window stride at test time, 50].
+    #[arg(long, value_name = "N", default_value_t = 50)]
+    pub stride: usize,
+    /// Read CSV samples `t,mx,my,mz,ax,ay,az[,gx,gy,gz]` from stdin and write positions as
+    /// soon as they are available.
+    #[arg(long)]
+    pub stream: bool,
+}
+
+/// `magcli sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub source: DataArgs,
+    /// Rotation angles σ in degrees.
+    #[arg(long, value_name = "LIST", default_value = "0,1,2,3,4,5,6,7,8,9,10,12,15,20")]
+    pub sigmas: String,
+    /// Scenarios: fix (train+test fixed), test (random, test only), test+train (random, both),
+    /// axes (fixed 88° per axis, experiment 1).
+    #[arg(long, value_name = "LIST", default_value = "fix,test,test+train,axes")]
+    pub scenarios: String,
+    /// Networks.
+    #[arg(long, value_name = "LIST", default_value = "s")]
+    pub models: String,
+    /// Feature sets.
+    #[arg(long, value_name = "LIST", default_value = "inv,raw")]
+    pub features: String,
+    /// Seeds per configuration.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seeds: u64,
+    /// Maximum epochs per training [default: 30].
+    #[arg(long, value_name = "N")]
+    pub epochs: Option<usize>,
+    /// TOML experiment file with training settings.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Output folder: sweep.csv, threshold.json, axes.csv, plots; trained models cached inside.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `magcli plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// What to draw: sweep (DIR/sweep.csv), cdf (errors CSV), trajectory (positions CSV), map
+    /// (a synthetic building).
+    #[arg(value_name = "sweep|cdf|trajectory|map")]
+    pub kind: String,
+    /// Input file or folder.
+    #[arg(long, value_name = "PATH")]
+    pub input: Option<PathBuf>,
+    /// Preset for `map`.
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<String>,
+    /// Output file; .png or .svg.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// `magcli bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Network: s or xl.
+    #[arg(long, value_name = "s|xl", default_value = "s")]
+    pub model: String,
+    /// Threads (sets RAYON_NUM_THREADS for burn's CPU backend).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub threads: usize,
+    /// Seconds per measurement.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub seconds: f64,
+    /// Warm-up seconds before each measurement.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    pub warmup: f64,
+    /// Input channels (2 = inv, 3 = raw).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub channels: usize,
+    /// Window length.
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub window: usize,
+    /// Convolution: sparse (padding-aware, default) or burn (burn's Conv1d).
+    #[arg(long, value_name = "sparse|burn", default_value = "sparse")]
+    pub conv: String,
+    /// Print one JSON line (the peer-bench format).
+    #[arg(long)]
+    pub json: bool,
+}

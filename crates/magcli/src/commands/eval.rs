@@ -1,0 +1,84 @@
+//! `magcli eval`: the test metrics of a trained model, optionally on other data or rotated.
+use anyhow::{Context, Result};
+use magcore::features::FeatureSet;
+use magcore::rotation::RotationSpec;
+use magnet_model::Localizer;
+use serde_json::json;
+
+use crate::cli::EvalArgs;
+use crate::commands::train::JOB_FILE;
+use crate::evaluate;
+use crate::exit::usage;
+use crate::job::{self, TrainJob};
+use crate::settings::parse;
+
+/// Runs `magcli eval`.
+pub fn run(a: &EvalArgs) -> Result<()> {
+    let loc = Localizer::load(&a.model).with_context(|| format!("loading model {}", a.model.display()))?;
+    if let Some(f) = &a.features {
+        loc.check_features(parse::<FeatureSet>("--features", f)?)?;
+    }
+    let rot: RotationSpec = parse("--rotation", &a.rotation)?;
+    let text = std::fs::read_to_string(a.model.join(JOB_FILE))
+        .map_err(|e| usage(format!("--model {}: no {JOB_FILE} ({e}); was it written by magcli train?", a.model.display())))?;
+    let mut job: TrainJob = serde_json::from_str(&text).with_context(|| format!("reading {JOB_FILE}"))?;
+    if a.data_dir.is_some() {
+        job.data_dir = a.data_dir.clone();
+    }
+    let pipeline = *loc.pipeline();
+    let (test, train, label) = if let Some(path) = &a.data {
+        let loaded = crate::data::load(None, Some(path), &a.format, job.data_dir.as_deref())?;
+        (job::prepare(&pipeline, &loaded)?, None, loaded.label)
+    } else {
+        if let Some(b) = &a.building {
+            job.building = Some(b.clone());
+        }
+        let loaded = job.load()?;
+        let prepared = job::prepare(&pipeline, &loaded)?;
+        let ids: Vec<String> = prepared.iter().map(|p| p.id.clone()).collect();
+        let split = job::split(&job.split, &loaded, &ids, job.train.seed)?;
+        let test = split.test.iter().map(|&i| prepared[i].clone()).collect();
+        let train: Vec<_> = split.train.iter().map(|&i| prepared[i].clone()).collect();
+        (test, Some(train), loaded.label)
+    };
+    let ev = evaluate::evaluate(&loc, &test, &rot, a.seed, job.test_stride)?;
+    let mean_guess = match &train {
+        Some(tr) => {
+            let set = pipeline.sequences(tr, &RotationSpec::None, 0)?;
+            Some(evaluate::baselines(&set, loc.window(), &ev)?.mean_guess.mae_m)
+        }
+        None => {
+            let nz = loc.normalizer();
+            let errs: Vec<f64> = ev.truth.iter().map(|t| (t[0] - nz.pos_mean[0]).hypot(t[1] - nz.pos_mean[1])).collect();
+            Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
+        }
+    };
+    let epochs = std::fs::read_to_string(a.model.join("metrics.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("epochs").cloned());
+    let m = json!({
+        "test_mae_m": ev.stats.mae_m,
+        "test_median_m": ev.stats.median_m,
+        "test_p90_m": ev.stats.p90_m,
+        "test_p95_m": ev.stats.p95_m,
+        "test_n_windows": ev.stats.n,
+        "mean_guess_mae_m": mean_guess,
+        "epochs": epochs,
+        "rotation": rot.to_string(),
+        "data": label,
+    });
+    if a.json {
+        println!("{}", serde_json::to_string(&m)?);
+    } else {
+        println!(
+            "{label}: MAE {:.2} m (median {:.2}, p90 {:.2}, {} windows), rotation {rot}, mean-position guess {}",
+            ev.stats.mae_m,
+            ev.stats.median_m,
+            ev.stats.p90_m,
+            ev.stats.n,
+            mean_guess.map_or("-".into(), |g| format!("{g:.2} m"))
+        );
+    }
+    Ok(())
+}

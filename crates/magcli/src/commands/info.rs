@@ -1,0 +1,50 @@
+//! `magcli info`: what a data set holds.
+use anyhow::Result;
+use magcore::io::summary::summarize;
+
+use crate::cli::InfoArgs;
+use crate::data;
+
+/// Runs `magcli info`.
+pub fn run(a: &InfoArgs) -> Result<()> {
+    let loaded = data::load(a.building.as_deref(), a.data.as_deref(), &a.format, a.data_dir.as_deref())?;
+    let s = summarize(&loaded.traces);
+    if a.json {
+        let mut v = serde_json::to_value(&s)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("dataset".into(), loaded.dataset.clone().into());
+            o.insert("fingerprint".into(), loaded.fingerprint.clone().into());
+            o.insert("warnings".into(), serde_json::to_value(&loaded.report.warnings)?);
+            o.insert("repairs".into(), serde_json::to_value(&loaded.report.repairs)?);
+        }
+        println!("{}", serde_json::to_string(&v)?);
+        return Ok(());
+    }
+    println!("{} ({}), fingerprint {}", loaded.label, loaded.dataset, &loaded.fingerprint[..12]);
+    println!("| building | floor | traces | samples | minutes | metres | rate Hz | units |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for g in &s.groups {
+        println!(
+            "| {} | {} | {} | {} | {:.2} | {:.1} | {:.2} | {} |",
+            g.building,
+            g.floor.as_deref().unwrap_or("-"),
+            g.traces,
+            g.samples,
+            g.minutes,
+            g.distance_m,
+            g.rate_hz,
+            g.units
+        );
+    }
+    println!(
+        "total: {} traces, {} samples, {:.2} minutes, {:.1} metres, {:.2} Hz",
+        s.traces, s.samples, s.minutes, s.distance_m, s.rate_hz
+    );
+    for w in &loaded.report.warnings {
+        println!("warning: {w}");
+    }
+    for (k, v) in &loaded.report.repairs {
+        println!("repaired: {k} = {v}");
+    }
+    Ok(())
+}

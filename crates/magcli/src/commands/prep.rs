@@ -1,0 +1,62 @@
+//! `magcli prep`: read a data set once and write a compact cache (the resampled traces in
+//! magcore's binary trace format) plus a split manifest. `--data DIR` on the other commands
+//! reads such a folder transparently; gravity and features are recomputed from the cached
+//! traces (tens of millions of samples per second), so one cache serves every feature set.
+use std::time::Instant;
+
+use anyhow::Result;
+use magcore::features::FeatureSet;
+use serde_json::json;
+
+use crate::cli::PrepArgs;
+use crate::data::{self, PREP_MARKER};
+use crate::job;
+use crate::rundir;
+use crate::settings::{list, parse};
+
+/// Runs `magcli prep`.
+pub fn run(a: &PrepArgs) -> Result<()> {
+    let features: Vec<FeatureSet> = list(&a.features).iter().map(|f| parse::<FeatureSet>("--features", f)).collect::<Result<_>>()?;
+    let t = Instant::now();
+    let loaded = data::load(a.source.building.as_deref(), a.source.data.as_deref(), &a.source.format, a.source.data_dir.as_deref())?;
+    let read_s = t.elapsed().as_secs_f64();
+    // Check that every requested pipeline works on the data before writing anything.
+    for f in &features {
+        let p = magcore::pipeline::Pipeline { features: *f, ..Default::default() };
+        for tr in &loaded.traces {
+            p.prepare(tr)?;
+        }
+    }
+    let ids: Vec<String> = loaded.traces.iter().map(|t| magcore::pipeline::trace_id(&t.meta)).collect();
+    let split = job::split(&a.split, &loaded, &ids, a.seed)?;
+    split.check(ids.len())?;
+    std::fs::create_dir_all(&a.out)?;
+    magcore::cache::write_traces(&a.out.join("traces.trc"), &loaded.traces)?;
+    magcore::cache::write_atomic(&a.out.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+    let t2 = Instant::now();
+    let _ = magcore::cache::read_traces(&a.out.join("traces.trc"))?;
+    let reread_s = t2.elapsed().as_secs_f64();
+    // The marker is written last: a folder without it is not a cache.
+    rundir::write_json(
+        &a.out.join(PREP_MARKER),
+        &json!({
+            "label": loaded.label, "dataset": loaded.dataset, "fingerprint": loaded.fingerprint,
+            "traces": ids.len(), "features": features.iter().map(|f| f.name()).collect::<Vec<_>>(),
+            "train": split.train.len(), "val": split.val.len(), "test": split.test.len(),
+            "read_seconds": read_s, "cache_read_seconds": reread_s,
+            "warnings": loaded.report.warnings, "versions": rundir::versions(),
+        }),
+    )?;
+    println!(
+        "{}: {} traces (train {}, val {}, test {}) -> {} (read {:.2} s, cache re-read {:.3} s)",
+        loaded.label,
+        ids.len(),
+        split.train.len(),
+        split.val.len(),
+        split.test.len(),
+        a.out.display(),
+        read_s,
+        reread_s
+    );
+    Ok(())
+}

@@ -1,0 +1,39 @@
+//! `magcli synth`: write a synthetic building in the MagPIE layout, with building.json and a
+//! PNG map of |B| with the walks drawn on it.
+use anyhow::{Context, Result};
+use magcore::synth::{self, Preset, SynthConfig};
+
+use crate::cli::SynthArgs;
+use crate::exit::usage;
+
+/// Runs `magcli synth`.
+pub fn run(a: &SynthArgs) -> Result<()> {
+    let preset = Preset::from_name(&a.preset).map_err(|e| usage(format!("--preset: {e}")))?;
+    let cfg = match &a.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| usage(format!("--config {}: {e}", p.display())))?;
+            SynthConfig::from_toml_str(&text, p)?
+        }
+        None => preset.config(),
+    };
+    let seed = a.seed.unwrap_or_else(|| preset.default_seed());
+    let pb = crate::progress::spinner(&format!("generating {}", a.preset));
+    let t = std::time::Instant::now();
+    let data = synth::generate(&cfg, seed).with_context(|| format!("generating {}", a.preset))?;
+    pb.finish_and_clear();
+    let gen_s = t.elapsed().as_secs_f64();
+    synth::write_magpie(&data, &a.out).with_context(|| format!("writing {}", a.out.display()))?;
+    let map = a.out.join("map.png");
+    crate::plot::building_map(&data, &map).with_context(|| format!("drawing {}", map.display()))?;
+    let minutes: f64 = data.traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
+    let metres: f64 = data.traces.iter().map(|t| t.distance_m()).sum();
+    println!(
+        "{}: {} walks, {:.1} minutes, {:.0} m, seed {seed}, generated in {gen_s:.2} s -> {}",
+        a.preset,
+        data.traces.len(),
+        minutes,
+        metres,
+        a.out.display()
+    );
+    Ok(())
+}

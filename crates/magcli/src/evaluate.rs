@@ -1,0 +1,152 @@
+//! Scoring a trained model on prepared traces, with the baselines reported beside it.
+use anyhow::Result;
+use magcore::knn::KnnFingerprint;
+use magcore::metrics::{ErrorStats, euclidean_errors, mean_position_guess};
+use magcore::pipeline::Prepared;
+use magcore::rotation::RotationSpec;
+use magcore::window::{SequenceSet, WindowConfig, WindowRef};
+use magnet_model::Localizer;
+use serde::Serialize;
+
+/// Radius within which a test position counts as covered by the training traces.
+pub const COVERED_RADIUS_M: f64 = 3.0;
+
+/// Predictions and their scores on a set of traces.
+pub struct Evaluation {
+    /// Statistics over all windows.
+    pub stats: ErrorStats,
+    /// The windows (into `set`).
+    pub refs: Vec<WindowRef>,
+    /// Predicted positions.
+    pub pred: Vec<[f64; 2]>,
+    /// True positions.
+    pub truth: Vec<[f64; 2]>,
+    /// The features the model saw (rotated as asked).
+    pub set: SequenceSet,
+}
+
+/// Runs `loc` on every window (stride `stride`) of `prepared`, rotated by `rot`.
+pub fn evaluate(loc: &Localizer, prepared: &[Prepared], rot: &RotationSpec, seed: u64, stride: usize) -> Result<Evaluation> {
+    let set = loc.pipeline().sequences(prepared, rot, seed)?;
+    let refs = set.windows(WindowConfig { len: loc.window().len, stride }, None);
+    if refs.is_empty() {
+        anyhow::bail!(crate::exit::UsageError(format!(
+            "no window of {} samples fits in the {} evaluation trace(s)",
+            loc.window().len,
+            prepared.len()
+        )));
+    }
+    let pred = loc.predict_set(&set, &refs)?;
+    let truth = set.targets(&refs);
+    let stats = ErrorStats::compute(&pred, &truth)?;
+    Ok(Evaluation { stats, refs, pred, truth, set })
+}
+
+/// Coverage-aware figures: how far test positions are from the nearest training position.
+#[derive(Debug, Clone, Serialize)]
+pub struct Coverage {
+    /// Share of test windows within [`COVERED_RADIUS_M`] of a training position.
+    pub covered_fraction: f64,
+    /// MAE over the covered windows (None when none is covered).
+    pub covered_mae_m: Option<f64>,
+    /// MAE over the uncovered windows.
+    pub uncovered_mae_m: Option<f64>,
+}
+
+/// Distance from each point of `query` to the nearest point of `train` (grid hash; exact).
+pub fn nearest_distances(train: &[[f64; 2]], query: &[[f64; 2]]) -> Vec<f64> {
+    use std::collections::HashMap;
+    let cell = COVERED_RADIUS_M;
+    let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<[f64; 2]>> = HashMap::new();
+    for &p in train {
+        grid.entry(key(p)).or_default().push(p);
+    }
+    query
+        .iter()
+        .map(|&q| {
+            let (cx, cy) = key(q);
+            // Search rings outwards until a hit, then one more ring bounds the exact answer.
+            let mut best = f64::INFINITY;
+            for r in 0..1000i64 {
+                for dx in -r..=r {
+                    for dy in -r..=r {
+                        if dx.abs() != r && dy.abs() != r {
+                            continue;
+                        }
+                        if let Some(v) = grid.get(&(cx + dx, cy + dy)) {
+                            for p in v {
+                                best = best.min((p[0] - q[0]).hypot(p[1] - q[1]));
+                            }
+                        }
+                    }
+                }
+                if best <= r as f64 * cell {
+                    break;
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// Coverage figures of an evaluation against the training positions.
+pub fn coverage(train_positions: &[[f64; 2]], ev: &Evaluation) -> Coverage {
+    let d = nearest_distances(train_positions, &ev.truth);
+    let err = euclidean_errors(&ev.pred, &ev.truth);
+    let (mut cs, mut cn, mut us, mut un) = (0.0, 0usize, 0.0, 0usize);
+    for (di, e) in d.iter().zip(&err) {
+        if *di <= COVERED_RADIUS_M {
+            cs += e;
+            cn += 1;
+        } else {
+            us += e;
+            un += 1;
+        }
+    }
+    Coverage {
+        covered_fraction: if err.is_empty() { 0.0 } else { cn as f64 / err.len() as f64 },
+        covered_mae_m: (cn > 0).then(|| cs / cn as f64),
+        uncovered_mae_m: (un > 0).then(|| us / un as f64),
+    }
+}
+
+/// The trivial and the classic baselines on the same test windows.
+#[derive(Debug, Clone, Serialize)]
+pub struct Baselines {
+    /// Predict the mean training position everywhere.
+    pub mean_guess: ErrorStats,
+    /// k-NN fingerprint matching of windows (k = 5), when it could be fitted.
+    pub knn: Option<ErrorStats>,
+}
+
+/// Scores the baselines: `train` are the training traces' features (unrotated).
+pub fn baselines(train: &SequenceSet, window: WindowConfig, ev: &Evaluation) -> Result<Baselines> {
+    let train_refs = train.windows(window, None);
+    let targets = train.targets(&train_refs);
+    let mean_guess = mean_position_guess(&targets, &ev.truth)?;
+    let knn = match KnnFingerprint::fit(train, &train_refs, window.len, 5, 10) {
+        Ok(k) => {
+            let pred = k.predict(&ev.set, &ev.refs)?;
+            Some(ErrorStats::compute(&pred, &ev.truth)?)
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "k-NN baseline skipped");
+            None
+        }
+    };
+    Ok(Baselines { mean_guess, knn })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_distance_is_exact() {
+        let train = [[0.0, 0.0], [10.0, 0.0], [50.0, 50.0]];
+        let q = [[1.0, 0.0], [7.0, 0.0], [40.0, 50.0], [0.0, 0.0]];
+        let d = nearest_distances(&train, &q);
+        assert_eq!(d, vec![1.0, 3.0, 10.0, 0.0]);
+    }
+}

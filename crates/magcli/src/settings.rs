@@ -1,0 +1,96 @@
+//! Settings resolve in one place: command-line flags over a TOML experiment file over defaults.
+//! Unknown keys and bad values are errors naming the key and the allowed values.
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+
+use crate::exit::usage;
+
+/// A TOML experiment file (every key optional). Example:
+///
+/// ```toml
+/// building = "sim-csl"
+/// features = "inv"
+/// model = "s"
+/// epochs = 30
+/// batch_size = 64
+/// lr = 0.001
+/// seed = 0
+/// train_rotation = "random:5"
+/// [gravity]
+/// kind = "butterworth"
+/// cutoff_hz = 0.5
+/// zero_phase = true
+/// ```
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    /// Synthetic preset or MagPIE building.
+    pub building: Option<String>,
+    /// Data path.
+    pub data: Option<PathBuf>,
+    /// Data format: auto, magpie, ilc, csv.
+    pub format: Option<String>,
+    /// inv or raw.
+    pub features: Option<String>,
+    /// s, xl, cnn, lstm.
+    pub model: Option<String>,
+    /// Maximum epochs.
+    pub epochs: Option<usize>,
+    /// Batch size.
+    pub batch_size: Option<usize>,
+    /// Learning rate.
+    pub lr: Option<f64>,
+    /// Adam weight decay.
+    pub weight_decay: Option<f64>,
+    /// Early-stopping patience in epochs.
+    pub patience: Option<usize>,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// Training rotation spec.
+    pub train_rotation: Option<String>,
+    /// Redraw random training rotations every epoch.
+    pub redraw_rotation: Option<bool>,
+    /// Window length in samples.
+    pub window: Option<usize>,
+    /// Training window stride.
+    pub stride: Option<usize>,
+    /// Test window stride.
+    pub test_stride: Option<usize>,
+    /// Split: auto, fraction:TRAIN:VAL, or a manifest path.
+    pub split: Option<String>,
+    /// Gravity estimator.
+    pub gravity: Option<magcore::gravity::GravityConfig>,
+    /// Custom layer table of MagNet (filters, kernel, dilation per layer).
+    pub layers: Option<Vec<magnet_model::ConvLayer>>,
+    /// Cap on training windows per epoch (for quick runs).
+    pub max_train_windows: Option<usize>,
+}
+
+impl ExperimentFile {
+    /// Reads and checks a TOML file; unknown keys are errors naming the key.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| usage(format!("--config {}: {e}", path.display())))?;
+        toml::from_str(&text).map_err(|e| usage(format!("--config {}: {e}", path.display())))
+    }
+
+    /// Reads the file if a path is given, else the empty file.
+    pub fn load_opt(path: Option<&Path>) -> Result<Self> {
+        path.map_or_else(|| Ok(Self::default()), Self::load)
+    }
+}
+
+/// Parses `v` with `FromStr`, naming the flag/key on error.
+pub fn parse<T>(key: &str, v: &str) -> Result<T>
+where
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    v.parse::<T>().map_err(|e| usage(format!("{key}: {e}")))
+}
+
+/// Splits a comma-separated list, trimming blanks.
+pub fn list(v: &str) -> Vec<String> {
+    v.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect()
+}

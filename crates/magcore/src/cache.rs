@@ -1,0 +1,245 @@
+//! A compact binary cache of [`Trace`]s, so that `magcli prep` and the synthetic presets are
+//! read back in a fraction of the time parsing text takes.
+//!
+//! Layout (little endian): the magic `MAGTRC01`, a `u64` header length, a JSON header
+//! (format version, one entry per trace with its metadata, length and which optional
+//! streams it has), then for each trace its arrays: `t_s` f64, `mag_ut` and `acc_ms2`
+//! f32 x 3, `gyro_rads` f32 x 3 (optional), `pos_m` f64 x 2, `z_m` f32 (optional), attitude
+//! f32 x 4 as (i, j, k, w) (optional). Written by hand because no binary serde format is
+//! among the project's dependencies and the arrays are plain floats; writes are atomic.
+use std::io::Write;
+use std::path::Path;
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::trace::{Trace, TraceMeta};
+
+const MAGIC: &[u8; 8] = b"MAGTRC01";
+/// Version of the cache format.
+pub const CACHE_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    version: u32,
+    traces: Vec<Entry>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Entry {
+    meta: TraceMeta,
+    rate_hz: f64,
+    n: usize,
+    gyro: bool,
+    z: bool,
+    attitude: bool,
+}
+
+/// Serialises traces to bytes.
+pub fn to_bytes(traces: &[Trace]) -> Result<Vec<u8>> {
+    let header = Header {
+        version: CACHE_VERSION,
+        traces: traces
+            .iter()
+            .map(|t| Entry {
+                meta: t.meta.clone(),
+                rate_hz: t.rate_hz,
+                n: t.len(),
+                gyro: t.gyro_rads.is_some(),
+                z: t.z_m.is_some(),
+                attitude: t.world_from_device.is_some(),
+            })
+            .collect(),
+    };
+    let json = serde_json::to_vec(&header).map_err(|e| Error::data("", format!("cache header: {e}")))?;
+    let mut out = Vec::with_capacity(16 + json.len() + traces.iter().map(|t| t.len() * 64).sum::<usize>());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    let v3 = |out: &mut Vec<u8>, v: &[Vector3<f64>]| {
+        for x in v {
+            for c in 0..3 {
+                out.extend_from_slice(&(x[c] as f32).to_le_bytes());
+            }
+        }
+    };
+    for t in traces {
+        t.validate()?;
+        for x in &t.t_s {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+        v3(&mut out, &t.mag_ut);
+        v3(&mut out, &t.acc_ms2);
+        if let Some(g) = &t.gyro_rads {
+            v3(&mut out, g);
+        }
+        for p in &t.pos_m {
+            out.extend_from_slice(&p[0].to_le_bytes());
+            out.extend_from_slice(&p[1].to_le_bytes());
+        }
+        if let Some(z) = &t.z_m {
+            for x in z {
+                out.extend_from_slice(&(*x as f32).to_le_bytes());
+            }
+        }
+        if let Some(q) = &t.world_from_device {
+            for x in q {
+                for c in [x.i, x.j, x.k, x.w] {
+                    out.extend_from_slice(&(c as f32).to_le_bytes());
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    path: &'a Path,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or_else(|| {
+            Error::data(self.path, format!("cache truncated at byte {} (needs {} more bytes)", self.pos, n))
+        })?;
+        let s = &self.bytes[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+    fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
+        let b = self.take(n.checked_mul(8).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
+        Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect())
+    }
+    fn f32s(&mut self, n: usize) -> Result<Vec<f32>> {
+        let b = self.take(n.checked_mul(4).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
+        Ok(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+    fn v3(&mut self, n: usize) -> Result<Vec<Vector3<f64>>> {
+        let v = self.f32s(n.checked_mul(3).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
+        Ok(v.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)).collect())
+    }
+}
+
+/// Parses bytes written by [`to_bytes`]; `path` is only used in error messages.
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
+    let mut r = Reader { bytes, pos: 0, path };
+    if r.take(8)? != MAGIC {
+        return Err(Error::data(path, "not a magloc trace cache (bad magic bytes); delete it to regenerate"));
+    }
+    let hl = r.take(8)?;
+    let hl = u64::from_le_bytes([hl[0], hl[1], hl[2], hl[3], hl[4], hl[5], hl[6], hl[7]]) as usize;
+    let header: Header = serde_json::from_slice(r.take(hl)?)
+        .map_err(|e| Error::data(path, format!("cache header does not parse: {e}")))?;
+    if header.version != CACHE_VERSION {
+        return Err(Error::data(
+            path,
+            format!("cache format version {} but this build reads {CACHE_VERSION}", header.version),
+        ));
+    }
+    let mut traces = Vec::with_capacity(header.traces.len());
+    for e in header.traces {
+        let n = e.n;
+        let t_s = r.f64s(n)?;
+        let mag_ut = r.v3(n)?;
+        let acc_ms2 = r.v3(n)?;
+        let gyro_rads = if e.gyro { Some(r.v3(n)?) } else { None };
+        let pos = r.f64s(n * 2)?;
+        let pos_m = pos.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let z_m = if e.z { Some(r.f32s(n)?.into_iter().map(f64::from).collect()) } else { None };
+        let world_from_device = if e.attitude {
+            let q = r.f32s(n * 4)?;
+            Some(
+                q.chunks_exact(4)
+                    .map(|c| {
+                        UnitQuaternion::from_quaternion(Quaternion::new(c[3] as f64, c[0] as f64, c[1] as f64, c[2] as f64))
+                    })
+                    .collect(),
+            )
+        } else {
+            None
+        };
+        let t = Trace { meta: e.meta, rate_hz: e.rate_hz, t_s, mag_ut, acc_ms2, gyro_rads, pos_m, z_m, world_from_device };
+        t.validate().map_err(|err| Error::data(path, format!("cache holds an invalid trace: {err}")))?;
+        traces.push(t);
+    }
+    if r.pos != bytes.len() {
+        return Err(Error::data(path, format!("{} trailing bytes after the last trace", bytes.len() - r.pos)));
+    }
+    Ok(traces)
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, e));
+    }
+    Ok(())
+}
+
+/// Writes traces to a cache file atomically.
+pub fn write_traces(path: &Path, traces: &[Trace]) -> Result<()> {
+    write_atomic(path, &to_bytes(traces)?)
+}
+
+/// Reads a cache file.
+pub fn read_traces(path: &Path) -> Result<Vec<Trace>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    from_bytes(&bytes, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace() -> Trace {
+        let n = 5;
+        Trace {
+            meta: TraceMeta { dataset: "t".into(), trial: "1".into(), ..Default::default() },
+            rate_hz: 50.0,
+            t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
+            mag_ut: (0..n).map(|i| Vector3::new(i as f64, 2.0, -3.5)).collect(),
+            acc_ms2: vec![Vector3::new(0.0, 0.0, 9.81); n],
+            gyro_rads: Some(vec![Vector3::new(0.1, 0.0, 0.0); n]),
+            pos_m: (0..n).map(|i| [i as f64 * 0.1, 1.0]).collect(),
+            z_m: None,
+            world_from_device: Some(vec![UnitQuaternion::identity(); n]),
+        }
+    }
+
+    #[test]
+    fn cache_round_trip_keeps_traces() {
+        let t = trace();
+        let back = from_bytes(&to_bytes(std::slice::from_ref(&t)).unwrap(), Path::new("x")).unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].pos_m, t.pos_m);
+        assert_eq!(back[0].t_s, t.t_s);
+        // Sensor streams are stored as f32.
+        let close = |a: &[Vector3<f64>], b: &[Vector3<f64>]| a.iter().zip(b).all(|(x, y)| (x - y).norm() < 1e-6);
+        assert!(close(&back[0].mag_ut, &t.mag_ut));
+        assert!(close(back[0].gyro_rads.as_ref().unwrap(), t.gyro_rads.as_ref().unwrap()));
+    }
+
+    #[test]
+    fn truncated_cache_is_an_error_at_every_length() {
+        let bytes = to_bytes(&[trace()]).unwrap();
+        for cut in 0..bytes.len() {
+            assert!(from_bytes(&bytes[..cut], Path::new("x")).is_err(), "cut at {cut}");
+        }
+    }
+}

@@ -1,0 +1,393 @@
+//! A plain CSV trace: one trace per file, for data from anywhere else.
+//!
+//! Format:
+//! - UTF-8 text, comma-separated, LF or CRLF. Empty lines and lines starting with `#` are
+//!   skipped.
+//! - The first other line is the header: `t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y`. Names are
+//!   case-insensitive and may come in any order; `gx,gy,gz` are optional (all three or
+//!   none); any other name is an error.
+//! - Units: `t` seconds (any origin, increasing), `m*` µT, `a*` m/s² (specific force,
+//!   gravity included: +9.81 on the up axis at rest), `g*` rad/s, `x,y` metres. Sensor axes
+//!   are the device's (Android: x right, y up the screen, z out of the screen).
+//! - Every row has one number per header column. Rows whose time does not increase are
+//!   dropped and counted.
+//! - The trace is resampled to [`ReadOptions::rate_hz`] and split at steps over
+//!   [`ReadOptions::max_gap_s`].
+//!
+//! Example file:
+//! ```text
+//! # walk 1, phone in hand
+//! t,mx,my,mz,ax,ay,az,gx,gy,gz,x,y
+//! 0.00,21.4,-33.9,-28.7,0.31,9.62,1.72,0.012,-0.087,0.204,12.50,-4.20
+//! 0.02,21.6,-34.1,-28.5,0.28,9.70,1.65,0.015,-0.079,0.198,12.52,-4.20
+//! 0.04,21.9,-34.0,-28.8,0.35,9.58,1.80,0.009,-0.091,0.211,12.54,-4.19
+//! ```
+//!
+//! ```
+//! use magcore::io::{csv, ReadOptions};
+//! let text = "t,mx,my,mz,ax,ay,az,x,y\n0,20,0,-40,0,0,9.8,0,0\n1,21,0,-40,0,0,9.8,1,0\n";
+//! let opts = ReadOptions { max_gap_s: 2.0, ..Default::default() }; // rows are 1 s apart
+//! let ds = csv::parse_str(text, "walk.csv".as_ref(), &opts)?;
+//! assert_eq!(ds.traces[0].len(), 51);
+//! # Ok::<(), magcore::Error>(())
+//! ```
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+
+use super::{DataSet, ReadOptions, ReadReport, has_ext, read_bytes, walk_files};
+use crate::error::{Error, Result};
+use crate::resample::{grid, interp_vec3, interp_xy, segments};
+use crate::trace::{Trace, TraceMeta};
+
+/// Units of the CSV format.
+pub const UNITS: &str = "time=s accel=m/s2 gyro=rad/s mag=uT pos=m";
+
+const REQUIRED: [&str; 9] = ["t", "mx", "my", "mz", "ax", "ay", "az", "x", "y"];
+const GYRO: [&str; 3] = ["gx", "gy", "gz"];
+
+/// Parses one CSV trace from text; `path` names it in messages and metadata.
+pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    opts.check()?;
+    let mut report = ReadReport {
+        files: 1,
+        bytes: text.len() as u64,
+        ..Default::default()
+    };
+    let mut cols: Option<Vec<String>> = None;
+    let mut idx = [0usize; 12]; // REQUIRED then GYRO
+    let mut has_gyro = false;
+    let mut t: Vec<f64> = Vec::new();
+    let (mut mag, mut acc, mut gyro, mut pos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row: Vec<f64> = Vec::with_capacity(12);
+    let mut dropped = 0usize;
+    for (i, line) in text.split('\n').enumerate() {
+        let line_no = i as u64 + 1;
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let Some(names) = &cols else {
+            let names: Vec<String> = line
+                .split(',')
+                .map(|s| s.trim().to_ascii_lowercase())
+                .collect();
+            for (c, n) in names.iter().enumerate() {
+                if !REQUIRED.contains(&n.as_str()) && !GYRO.contains(&n.as_str()) {
+                    return Err(Error::parse(
+                        path,
+                        line_no,
+                        format!(
+                            "a header of t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y (column {} is unknown)",
+                            c + 1
+                        ),
+                        line,
+                    ));
+                }
+                if names[..c].contains(n) {
+                    return Err(Error::parse(
+                        path,
+                        line_no,
+                        format!("each column once (column {} repeats {n})", c + 1),
+                        line,
+                    ));
+                }
+            }
+            for (k, want) in REQUIRED.iter().chain(GYRO.iter()).enumerate() {
+                match names.iter().position(|n| n == want) {
+                    Some(p) => idx[k] = p,
+                    None if k < REQUIRED.len() => {
+                        return Err(Error::parse(
+                            path,
+                            line_no,
+                            format!("a header with column {want}"),
+                            line,
+                        ));
+                    }
+                    None => {}
+                }
+            }
+            let n_gyro = GYRO
+                .iter()
+                .filter(|g| names.iter().any(|n| n == *g))
+                .count();
+            if n_gyro != 0 && n_gyro != 3 {
+                return Err(Error::parse(path, line_no, "all of gx,gy,gz or none", line));
+            }
+            has_gyro = n_gyro == 3;
+            cols = Some(names);
+            continue;
+        };
+        row.clear();
+        for (c, field) in line.split(',').enumerate() {
+            let field = field.trim();
+            match field.parse::<f64>() {
+                Ok(v) if v.is_finite() => row.push(v),
+                _ => {
+                    let name = names.get(c).map_or("extra", String::as_str);
+                    return Err(Error::parse(
+                        path,
+                        line_no,
+                        format!("a number in column {} ({name})", c + 1),
+                        field,
+                    ));
+                }
+            }
+        }
+        if row.len() != names.len() {
+            return Err(Error::parse(
+                path,
+                line_no,
+                format!("{} comma-separated numbers", names.len()),
+                line,
+            ));
+        }
+        let v = |k: usize| row[idx[k]];
+        if t.last().is_some_and(|&last| v(0) <= last) {
+            dropped += 1;
+            continue;
+        }
+        t.push(v(0));
+        mag.push(Vector3::new(v(1), v(2), v(3)));
+        acc.push(Vector3::new(v(4), v(5), v(6)));
+        pos.push([v(7), v(8)]);
+        if has_gyro {
+            gyro.push(Vector3::new(v(9), v(10), v(11)));
+        }
+    }
+    if cols.is_none() {
+        return Err(Error::data(
+            path,
+            "no header line t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y",
+        ));
+    }
+    if dropped > 0 {
+        report.warn(format!(
+            "{}: dropped {dropped} row(s) with a non-increasing time",
+            path.display()
+        ));
+        report.repair("non_increasing_timestamps_dropped", dropped);
+    }
+    if t.len() < 2 {
+        return Err(Error::data(
+            path,
+            format!("needs at least 2 data rows, found {}", t.len()),
+        ));
+    }
+    report.add_units(UNITS);
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let building = path
+        .parent()
+        .and_then(|p| p.file_name())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "unknown".into());
+    let grids: Vec<Vec<f64>> = segments(&[&t], opts.max_gap_s)
+        .iter()
+        .map(|s| grid(*s, opts.rate_hz))
+        .filter(|g| g.len() >= opts.min_samples.max(1))
+        .collect();
+    if grids.is_empty() {
+        report.warn(format!(
+            "{}: no stretch without gaps over {} s holds {} samples",
+            path.display(),
+            opts.max_gap_s,
+            opts.min_samples
+        ));
+    }
+    if grids.len() > 1 {
+        report.warn(format!(
+            "{}: split into {} segments at gaps over {} s",
+            path.display(),
+            grids.len(),
+            opts.max_gap_s
+        ));
+        report.repair("segments_split", grids.len() - 1);
+    }
+    let split = grids.len() > 1;
+    let mut traces = Vec::with_capacity(grids.len());
+    for (k, g) in grids.iter().enumerate() {
+        let g0 = g[0];
+        let trace = Trace {
+            meta: TraceMeta {
+                dataset: "csv".into(),
+                building: building.clone(),
+                trial: if split {
+                    format!("{stem}-s{}", k + 1)
+                } else {
+                    stem.clone()
+                },
+                platform: "unknown".into(),
+                source: path.display().to_string(),
+                units: UNITS.into(),
+                ..Default::default()
+            },
+            rate_hz: opts.rate_hz,
+            t_s: g.iter().map(|x| x - g0).collect(),
+            mag_ut: interp_vec3(&t, &mag, g),
+            acc_ms2: interp_vec3(&t, &acc, g),
+            gyro_rads: has_gyro.then(|| interp_vec3(&t, &gyro, g)),
+            pos_m: interp_xy(&t, &pos, g),
+            z_m: None,
+            world_from_device: None,
+        };
+        trace.validate()?;
+        traces.push(trace);
+    }
+    Ok(DataSet { traces, report })
+}
+
+/// Reads a CSV file, or every `.csv` file below a directory (sorted by path).
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    let files: Vec<PathBuf> = if path.is_dir() {
+        walk_files(path)?
+            .into_iter()
+            .filter(|f| has_ext(f, "csv"))
+            .collect()
+    } else {
+        vec![path.to_path_buf()]
+    };
+    if files.is_empty() {
+        return Err(Error::data(path, "no .csv files found"));
+    }
+    let mut out = DataSet::default();
+    for f in files {
+        let bytes = read_bytes(&f)?;
+        let text =
+            std::str::from_utf8(&bytes).map_err(|e| Error::data(&f, format!("not UTF-8: {e}")))?;
+        let ds = parse_str(text, &f, opts)?;
+        out.traces.extend(ds.traces);
+        out.report.merge(ds.report);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    const EXAMPLE: &str = "# walk 1\nt,mx,my,mz,ax,ay,az,gx,gy,gz,x,y\n\
+0.00,21.4,-33.9,-28.7,0.31,9.62,1.72,0.012,-0.087,0.204,12.50,-4.20\n\
+0.02,21.6,-34.1,-28.5,0.28,9.70,1.65,0.015,-0.079,0.198,12.52,-4.20\n\
+0.04,21.9,-34.0,-28.8,0.35,9.58,1.80,0.009,-0.091,0.211,12.54,-4.19\n";
+
+    #[test]
+    fn documented_example_reads_with_gyro() {
+        let ds = parse_str(
+            EXAMPLE,
+            Path::new("/x/site/walk1.csv"),
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        let t = &ds.traces[0];
+        assert_eq!(t.len(), 3);
+        assert_eq!(t.meta.dataset, "csv");
+        assert_eq!(t.meta.trial, "walk1");
+        assert_eq!(t.meta.building, "site");
+        assert_relative_eq!(t.mag_ut[1].x, 21.6, epsilon = 1e-9);
+        assert_relative_eq!(t.gyro_rads.as_ref().unwrap()[2].z, 0.211, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m[2][1], -4.19, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn columns_may_come_in_any_order_and_crlf() {
+        let text =
+            "Y,X,t,az,ay,ax,mz,my,mx\r\n1,2,0,9.8,0,0,-40,0,20\r\n1,4,1,9.8,0,0,-40,0,22\r\n";
+        let ds = parse_str(
+            text,
+            Path::new("a.csv"),
+            &ReadOptions {
+                max_gap_s: 2.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let t = &ds.traces[0];
+        assert!(t.gyro_rads.is_none());
+        assert_relative_eq!(t.pos_m[25][0], 3.0, epsilon = 1e-9);
+        assert_relative_eq!(t.mag_ut[25].x, 21.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn rows_further_apart_than_max_gap_give_no_trace_and_a_warning() {
+        let text = "t,mx,my,mz,ax,ay,az,x,y\n0,20,0,-40,0,0,9.8,0,0\n1,21,0,-40,0,0,9.8,1,0\n";
+        let ds = parse_str(text, Path::new("g.csv"), &ReadOptions::default()).unwrap();
+        assert!(ds.traces.is_empty());
+        assert_eq!(ds.report.warnings.len(), 1);
+    }
+
+    #[test]
+    fn a_bad_number_names_file_line_and_column() {
+        let text = EXAMPLE.replace("9.70", "nine");
+        let err = parse_str(&text, Path::new("w.csv"), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("w.csv:4:") && err.contains("column 6 (ay)"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn header_problems_are_errors() {
+        let o = ReadOptions::default();
+        let e = parse_str("t,mx,my,mz,ax,ay,az,x\n", Path::new("h.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("h.csv:1:") && e.contains("column y"), "{e}");
+        let e = parse_str("t,mx,my,mz,ax,ay,az,x,y,speed\n", Path::new("h.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("column 10 is unknown"), "{e}");
+        let e = parse_str("t,mx,my,mz,ax,ay,az,x,y,gx\n", Path::new("h.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gx,gy,gz"), "{e}");
+        assert!(parse_str("", Path::new("h.csv"), &o).is_err());
+    }
+
+    #[test]
+    fn short_rows_and_backwards_time() {
+        let o = ReadOptions::default();
+        let text = format!("{EXAMPLE}0.06,1,2\n");
+        let e = parse_str(&text, Path::new("r.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("r.csv:6:") && e.contains("12 comma-separated"),
+            "{e}"
+        );
+        let text = format!(
+            "{EXAMPLE}0.01,21.4,-33.9,-28.7,0.31,9.62,1.72,0.012,-0.087,0.204,12.50,-4.20\n"
+        );
+        let ds = parse_str(&text, Path::new("r.csv"), &o).unwrap();
+        assert_eq!(
+            ds.report.repairs.get("non_increasing_timestamps_dropped"),
+            Some(&1)
+        );
+    }
+
+    #[test]
+    fn directory_of_csv_files_reads_through_io_read() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("b.csv"), EXAMPLE).unwrap();
+        std::fs::write(dir.path().join("a.csv"), EXAMPLE).unwrap();
+        let ds = super::super::read(dir.path(), &ReadOptions::default()).unwrap();
+        let ids: Vec<&str> = ds.traces.iter().map(|t| t.meta.trial.as_str()).collect();
+        assert_eq!(ids, ["a", "b"]);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn arbitrary_text_never_panics(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..2000)) {
+            let text = String::from_utf8_lossy(&bytes);
+            let _ = parse_str(&text, Path::new("fuzz.csv"), &ReadOptions::default());
+            let with_header = format!("t,mx,my,mz,ax,ay,az,x,y\n{text}");
+            let _ = parse_str(&with_header, Path::new("fuzz.csv"), &ReadOptions::default());
+        }
+    }
+}

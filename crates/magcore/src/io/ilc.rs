@@ -1,0 +1,1008 @@
+//! Indoor Location Competition 2.0 trace files (`<site>/<floor>/path_data_files/<id>.txt`).
+//!
+//! A trace is TAB-separated text: `#` header lines (`startTime`, `SiteID`, `FloorName`,
+//! `Brand`, `Model`, ...), then rows `timestamp_ms<TAB>TYPE<TAB>values...` whose types
+//! are interleaved and not in time order. The reader keeps `TYPE_ACCELEROMETER` (m/s²,
+//! gravity included), `TYPE_MAGNETIC_FIELD` (µT, calibrated), `TYPE_GYROSCOPE` (rad/s),
+//! `TYPE_ROTATION_VECTOR` (x, y, z of the device-to-world unit quaternion; w =
+//! sqrt(max(0, 1 - x² - y² - z²))) and `TYPE_WAYPOINT` (x, y in metres, map frame) and
+//! ignores every other type. Each stream is stable-sorted on its own; repeated timestamps
+//! are dropped (counted in the report). Positions come from linear interpolation in time
+//! between waypoints, and only the span from the first to the last waypoint is used; the
+//! streams are resampled onto a uniform grid ([`crate::resample`]).
+//!
+//! Parsing works on the bytes of the whole file with a hand-rolled line and field
+//! splitter and an exact fast path for short decimals (Clinger's), falling back to
+//! `str::parse::<f64>` for anything longer.
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use super::{
+    DataSet, ReadOptions, ReadReport, TrialReport, count_gaps, has_ext, read_bytes, walk_files,
+};
+use crate::error::{Error, Result};
+use crate::resample::{grid, interp_quat, interp_vec3, interp_xy, segments};
+use crate::trace::{Trace, TraceMeta};
+
+/// Units of every ILC trace, as written into [`TraceMeta::units`] (before the raw rate).
+pub const UNITS: &str = "time=ms accel=m/s2 gyro=rad/s mag=uT pos=m";
+
+/// The `#` header fields the reader uses.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IlcHeader {
+    /// `startTime` (Unix ms).
+    pub start_time_ms: Option<i64>,
+    /// `endTime` (Unix ms, footer).
+    pub end_time_ms: Option<i64>,
+    /// `SiteID`.
+    pub site_id: Option<String>,
+    /// `FloorName`.
+    pub floor_name: Option<String>,
+    /// `Brand`.
+    pub brand: Option<String>,
+    /// `Model`.
+    pub model: Option<String>,
+}
+
+/// The streams of one trace file as written (timestamps in Unix ms), each sorted by time
+/// after [`parse_raw`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RawTrace {
+    /// Header fields.
+    pub header: IlcHeader,
+    /// `TYPE_ACCELEROMETER` rows.
+    pub acc: Vec<(i64, [f64; 3])>,
+    /// `TYPE_MAGNETIC_FIELD` rows.
+    pub mag: Vec<(i64, [f64; 3])>,
+    /// `TYPE_GYROSCOPE` rows.
+    pub gyro: Vec<(i64, [f64; 3])>,
+    /// `TYPE_ROTATION_VECTOR` rows (x, y, z).
+    pub rotvec: Vec<(i64, [f64; 3])>,
+    /// `TYPE_WAYPOINT` rows (x, y).
+    pub waypoints: Vec<(i64, [f64; 2])>,
+    /// Rows of other types, ignored.
+    pub ignored_rows: usize,
+}
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Acc,
+    Mag,
+    Gyro,
+    Rot,
+    Waypoint,
+}
+
+/// True when the first 4 KiB of `bytes` look like an ILC trace: a `#\tstartTime` header or a
+/// `<TAB>TYPE_` row.
+pub fn looks_like_ilc(bytes: &[u8]) -> bool {
+    let head = &bytes[..bytes.len().min(4096)];
+    head.starts_with(b"#\tstartTime") || head.windows(6).any(|w| w == b"\tTYPE_")
+}
+
+/// [`looks_like_ilc`] on the start of a file; false when it cannot be read.
+pub fn looks_like_ilc_file(path: &Path) -> bool {
+    use std::io::Read;
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut buf = vec![0u8; 4096];
+    let mut n = 0;
+    while n < buf.len() {
+        match f.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(_) => return false,
+        }
+    }
+    looks_like_ilc(&buf[..n])
+}
+
+/// Position of the next `needle` byte in `hay` from `from`.
+#[inline]
+fn find_byte(hay: &[u8], from: usize, needle: u8) -> Option<usize> {
+    hay.get(from..)?
+        .iter()
+        .position(|&b| b == needle)
+        .map(|i| i + from)
+}
+
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// Parses a decimal number. `[+-]digits[.digits]` with a mantissa below 2^53 and at most 22
+/// decimals takes an exact path (both operands exact, one correctly rounded division);
+/// everything else goes through `str::parse::<f64>`. Non-finite results are rejected.
+#[inline]
+pub(crate) fn parse_f64(b: &[u8]) -> Option<f64> {
+    let (neg, digits) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        Some(b'+') => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let mut mant: u64 = 0;
+    let mut n_digits = 0u32;
+    let mut frac = 0usize;
+    let mut dot = false;
+    let mut fast = !digits.is_empty() && digits.len() <= 19;
+    if fast {
+        for &c in digits {
+            if c.is_ascii_digit() {
+                mant = mant * 10 + u64::from(c - b'0');
+                n_digits += 1;
+                if dot {
+                    frac += 1;
+                }
+            } else if c == b'.' && !dot {
+                dot = true;
+            } else {
+                fast = false;
+                break;
+            }
+        }
+    }
+    if fast && n_digits > 0 && mant < (1u64 << 53) && frac < POW10.len() {
+        let v = mant as f64 / POW10[frac];
+        return Some(if neg { -v } else { v });
+    }
+    let v: f64 = std::str::from_utf8(b).ok()?.parse().ok()?;
+    v.is_finite().then_some(v)
+}
+
+/// Parses a decimal integer (optional sign), rejecting overflow.
+#[inline]
+fn parse_i64(b: &[u8]) -> Option<i64> {
+    let (neg, digits) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        _ => (false, b),
+    };
+    if digits.is_empty() || digits.len() > 18 {
+        return None;
+    }
+    let mut v: i64 = 0;
+    for &c in digits {
+        if !c.is_ascii_digit() {
+            return None;
+        }
+        v = v * 10 + i64::from(c - b'0');
+    }
+    Some(if neg { -v } else { v })
+}
+
+fn parse_header(line: &[u8], h: &mut IlcHeader) {
+    for part in line[1..].split(|&b| b == b'\t') {
+        let Some(colon) = part.iter().position(|&b| b == b':') else {
+            continue;
+        };
+        let key = &part[..colon];
+        let val = String::from_utf8_lossy(&part[colon + 1..])
+            .trim()
+            .to_string();
+        let set = |slot: &mut Option<String>| {
+            if slot.is_none() {
+                *slot = Some(val.clone());
+            }
+        };
+        match key {
+            b"startTime" => h.start_time_ms = h.start_time_ms.or_else(|| val.parse().ok()),
+            b"endTime" => h.end_time_ms = h.end_time_ms.or_else(|| val.parse().ok()),
+            b"SiteID" => set(&mut h.site_id),
+            b"FloorName" => set(&mut h.floor_name),
+            b"Brand" => set(&mut h.brand),
+            b"Model" => set(&mut h.model),
+            _ => {}
+        }
+    }
+}
+
+fn row_error(path: &Path, line_no: u64, expected: &str, line: &[u8]) -> Error {
+    Error::parse(path, line_no, expected, &String::from_utf8_lossy(line))
+}
+
+/// Parses the rows of one trace file and sorts each stream by time (stable). Unknown row
+/// types are skipped; a known row with missing or non-numeric values is an error naming the
+/// file and line.
+pub fn parse_raw(bytes: &[u8], path: &Path) -> Result<RawTrace> {
+    let mut raw = RawTrace::default();
+    let mut pos = 0usize;
+    let mut line_no = 0u64;
+    let len = bytes.len();
+    while pos < len {
+        let end = find_byte(bytes, pos, b'\n').unwrap_or(len);
+        let mut line = &bytes[pos..end];
+        pos = end + 1;
+        line_no += 1;
+        if let [rest @ .., b'\r'] = line {
+            line = rest;
+        }
+        match line.first() {
+            None => continue,
+            Some(b'#') => {
+                parse_header(line, &mut raw.header);
+                continue;
+            }
+            _ => {}
+        }
+        let Some(tab1) = find_byte(line, 0, b'\t') else {
+            return Err(row_error(
+                path,
+                line_no,
+                "timestamp<TAB>TYPE<TAB>values",
+                line,
+            ));
+        };
+        let tab2 = find_byte(line, tab1 + 1, b'\t').unwrap_or(line.len());
+        let kind = match &line[tab1 + 1..tab2] {
+            b"TYPE_ACCELEROMETER" => Kind::Acc,
+            b"TYPE_MAGNETIC_FIELD" => Kind::Mag,
+            b"TYPE_GYROSCOPE" => Kind::Gyro,
+            b"TYPE_ROTATION_VECTOR" => Kind::Rot,
+            b"TYPE_WAYPOINT" => Kind::Waypoint,
+            _ => {
+                raw.ignored_rows += 1;
+                continue;
+            }
+        };
+        let Some(ts) = parse_i64(&line[..tab1]) else {
+            return Err(row_error(path, line_no, "an integer timestamp in ms", line));
+        };
+        let want = if matches!(kind, Kind::Waypoint) { 2 } else { 3 };
+        let mut vals = [0.0f64; 3];
+        let mut start = tab2 + 1;
+        for (k, slot) in vals.iter_mut().enumerate().take(want) {
+            if start > line.len() {
+                return Err(row_error(
+                    path,
+                    line_no,
+                    if want == 2 {
+                        "2 values (x, y)"
+                    } else {
+                        "3 values (x, y, z)"
+                    },
+                    line,
+                ));
+            }
+            let e = find_byte(line, start, b'\t').unwrap_or(line.len());
+            let field = &line[start..e];
+            *slot = parse_f64(field).ok_or_else(|| {
+                let what = [
+                    "a number in column 3",
+                    "a number in column 4",
+                    "a number in column 5",
+                ][k];
+                row_error(path, line_no, what, line)
+            })?;
+            start = e + 1;
+        }
+        let v3 = (ts, vals);
+        match kind {
+            Kind::Acc => raw.acc.push(v3),
+            Kind::Mag => raw.mag.push(v3),
+            Kind::Gyro => raw.gyro.push(v3),
+            Kind::Rot => raw.rotvec.push(v3),
+            Kind::Waypoint => raw.waypoints.push((ts, [vals[0], vals[1]])),
+        }
+    }
+    sort_stream(&mut raw.acc);
+    sort_stream(&mut raw.mag);
+    sort_stream(&mut raw.gyro);
+    sort_stream(&mut raw.rotvec);
+    sort_stream(&mut raw.waypoints);
+    Ok(raw)
+}
+
+fn sort_stream<T>(v: &mut [(i64, T)]) {
+    if !v.is_sorted_by_key(|r| r.0) {
+        v.sort_by_key(|r| r.0); // stable
+    }
+}
+
+/// Drops rows whose timestamp repeats the previous one (the stream is sorted); returns how many.
+fn drop_repeated<T>(v: &mut Vec<(i64, T)>) -> usize {
+    let before = v.len();
+    let mut last: Option<i64> = None;
+    v.retain(|r| {
+        let keep = last.is_none_or(|l| r.0 > l);
+        if keep {
+            last = Some(r.0);
+        }
+        keep
+    });
+    before - v.len()
+}
+
+/// Raw magnetometer rate: `(rows - 1) / (last - first timestamp)` over all rows, in Hz.
+pub fn raw_mag_rate_hz(raw: &RawTrace) -> Option<f64> {
+    let (first, last) = (raw.mag.first()?.0, raw.mag.last()?.0);
+    (last > first).then(|| (raw.mag.len() - 1) as f64 * 1000.0 / (last - first) as f64)
+}
+
+/// Length of the straight segments between consecutive waypoints (time order), metres.
+pub fn waypoint_path_m(raw: &RawTrace) -> f64 {
+    raw.waypoints
+        .windows(2)
+        .map(|w| (w[1].1[0] - w[0].1[0]).hypot(w[1].1[1] - w[0].1[1]))
+        .sum()
+}
+
+/// (site, floor) folder names when `path` is `<site>/<floor>/path_data_files/<file>`.
+fn site_floor_from_path(path: &Path) -> (Option<String>, Option<String>) {
+    let parent = path.parent();
+    let is_pdf = parent
+        .and_then(|p| p.file_name())
+        .is_some_and(|n| n == "path_data_files");
+    if !is_pdf {
+        return (None, None);
+    }
+    let floor_dir = parent.and_then(Path::parent);
+    let floor = floor_dir
+        .and_then(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned());
+    let site = floor_dir
+        .and_then(Path::parent)
+        .and_then(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned());
+    (site, floor)
+}
+
+fn secs(v: &[(i64, [f64; 3])], base: i64) -> (Vec<f64>, Vec<Vector3<f64>>) {
+    let t = v.iter().map(|r| (r.0 - base) as f64 * 1e-3).collect();
+    let x = v
+        .iter()
+        .map(|r| Vector3::new(r.1[0], r.1[1], r.1[2]))
+        .collect();
+    (t, x)
+}
+
+/// Turns a parsed trace into resampled [`Trace`]s (one per gap-free segment). Streams are
+/// (re)sorted by time first, so a hand-built [`RawTrace`] may be in any order.
+pub fn to_traces(
+    mut raw: RawTrace,
+    path: &Path,
+    opts: &ReadOptions,
+    report: &mut ReadReport,
+) -> Result<Vec<Trace>> {
+    sort_stream(&mut raw.acc);
+    sort_stream(&mut raw.mag);
+    sort_stream(&mut raw.gyro);
+    sort_stream(&mut raw.rotvec);
+    sort_stream(&mut raw.waypoints);
+    let raw_rate = raw_mag_rate_hz(&raw);
+    if raw.waypoints.len() < 2 {
+        return Err(Error::data(
+            path,
+            format!("needs 2 TYPE_WAYPOINT rows, found {}", raw.waypoints.len()),
+        ));
+    }
+    let gt_path_m = waypoint_path_m(&raw);
+    let mut dropped = 0;
+    dropped += drop_repeated(&mut raw.acc);
+    dropped += drop_repeated(&mut raw.mag);
+    dropped += drop_repeated(&mut raw.gyro);
+    dropped += drop_repeated(&mut raw.rotvec);
+    dropped += drop_repeated(&mut raw.waypoints);
+    if dropped > 0 {
+        report.warn(format!(
+            "{}: dropped {dropped} rows with a repeated timestamp",
+            path.display()
+        ));
+        report.repair("non_increasing_timestamps_dropped", dropped);
+    }
+    if raw.mag.is_empty() {
+        return Err(Error::data(path, "no TYPE_MAGNETIC_FIELD rows"));
+    }
+    if raw.acc.is_empty() {
+        return Err(Error::data(path, "no TYPE_ACCELEROMETER rows"));
+    }
+    let (wp0, wp1) = match (raw.waypoints.first(), raw.waypoints.last()) {
+        (Some(a), Some(b)) => (a.0, b.0),
+        _ => return Err(Error::data(path, "needs 2 TYPE_WAYPOINT rows")),
+    };
+    let base = wp0;
+    let span_s = (wp1 - wp0) as f64 * 1e-3;
+    let (acc_t, acc_v) = secs(&raw.acc, base);
+    let (mag_t, mag_v) = secs(&raw.mag, base);
+    let (gyro_t, gyro_v) = secs(&raw.gyro, base);
+    let (rot_t, rot_xyz) = secs(&raw.rotvec, base);
+    let rot_q: Vec<UnitQuaternion<f64>> = rot_xyz
+        .iter()
+        .map(|v| {
+            let w = (1.0 - v.norm_squared()).max(0.0).sqrt();
+            UnitQuaternion::from_quaternion(Quaternion::new(w, v.x, v.y, v.z))
+        })
+        .collect();
+    let wp_t: Vec<f64> = raw
+        .waypoints
+        .iter()
+        .map(|r| (r.0 - base) as f64 * 1e-3)
+        .collect();
+    let wp_xy: Vec<[f64; 2]> = raw.waypoints.iter().map(|r| r.1).collect();
+
+    let mut streams: Vec<&[f64]> = vec![&acc_t, &mag_t];
+    if !gyro_t.is_empty() {
+        streams.push(&gyro_t);
+    }
+    if !rot_t.is_empty() {
+        streams.push(&rot_t);
+    }
+    let segs: Vec<_> = segments(&streams, opts.max_gap_s)
+        .into_iter()
+        .filter_map(|s| s.clip(0.0, span_s))
+        .collect();
+    let (site, floor_dir) = site_floor_from_path(path);
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let units = match raw_rate {
+        Some(r) => format!("{UNITS} raw_mag_hz={r}"),
+        None => UNITS.to_string(),
+    };
+    report.add_units(UNITS);
+    let h = &raw.header;
+    let device = match (&h.brand, &h.model) {
+        (Some(b), Some(m)) => Some(format!("{b} {m}")),
+        (Some(b), None) => Some(b.clone()),
+        (None, Some(m)) => Some(m.clone()),
+        _ => None,
+    };
+    let mut grids: Vec<Vec<f64>> = Vec::new();
+    for s in &segs {
+        let g = grid(*s, opts.rate_hz);
+        if g.len() < opts.min_samples.max(1) {
+            report.warn(format!(
+                "{}: dropped a {:.3} s segment (fewer than {} samples)",
+                path.display(),
+                s.duration_s(),
+                opts.min_samples
+            ));
+            report.repair("short_segments_dropped", 1);
+            continue;
+        }
+        grids.push(g);
+    }
+    if grids.is_empty() {
+        report.warn(format!(
+            "{}: no usable samples between the first and last waypoint",
+            path.display()
+        ));
+        return Ok(Vec::new());
+    }
+    if grids.len() > 1 {
+        report.warn(format!(
+            "{}: split into {} segments at gaps over {} s",
+            path.display(),
+            grids.len(),
+            opts.max_gap_s
+        ));
+        report.repair("segments_split", grids.len() - 1);
+    }
+    let mut rates_hz = std::collections::BTreeMap::new();
+    if let Some(r) = raw_rate {
+        rates_hz.insert("mag".to_string(), r);
+    }
+    for (name, t) in [("acc", &acc_t), ("gyro", &gyro_t), ("rotvec", &rot_t)] {
+        if let Some(r) = crate::resample::median_rate_hz(t) {
+            rates_hz.insert(name.to_string(), r);
+        }
+    }
+    report.trials.push(TrialReport {
+        source: path.display().to_string(),
+        building: site
+            .clone()
+            .or_else(|| h.site_id.clone())
+            .unwrap_or_else(|| "unknown".into()),
+        floor: h.floor_name.clone().or_else(|| floor_dir.clone()),
+        platform: "handheld".into(),
+        live_loads: None,
+        trial: stem.clone(),
+        duration_s: span_s,
+        path_m: gt_path_m,
+        rates_hz,
+        gaps: [&acc_t, &mag_t, &gyro_t, &rot_t]
+            .iter()
+            .map(|t| count_gaps(t, opts.max_gap_s))
+            .sum(),
+        segments: grids.len(),
+    });
+    let split = grids.len() > 1;
+    let mut out = Vec::with_capacity(grids.len());
+    for (k, g) in grids.iter().enumerate() {
+        let g0 = g[0];
+        let meta = TraceMeta {
+            dataset: "ilc20".into(),
+            building: site
+                .clone()
+                .or_else(|| h.site_id.clone())
+                .unwrap_or_else(|| "unknown".into()),
+            floor: h.floor_name.clone().or_else(|| floor_dir.clone()),
+            trial: if split {
+                format!("{stem}-s{}", k + 1)
+            } else {
+                stem.clone()
+            },
+            platform: "handheld".into(),
+            device: device.clone(),
+            live_loads: None,
+            source: path.display().to_string(),
+            units: units.clone(),
+            t0_unix_s: Some(base as f64 * 1e-3 + g0),
+            gt_span_s: (!split).then_some(span_s),
+            gt_path_m: (!split).then_some(gt_path_m),
+        };
+        let trace = Trace {
+            meta,
+            rate_hz: opts.rate_hz,
+            t_s: g.iter().map(|t| t - g0).collect(),
+            mag_ut: interp_vec3(&mag_t, &mag_v, g),
+            acc_ms2: interp_vec3(&acc_t, &acc_v, g),
+            gyro_rads: (!gyro_t.is_empty()).then(|| interp_vec3(&gyro_t, &gyro_v, g)),
+            pos_m: interp_xy(&wp_t, &wp_xy, g),
+            z_m: None,
+            world_from_device: (!rot_t.is_empty()).then(|| interp_quat(&rot_t, &rot_q, g)),
+        };
+        trace.validate()?;
+        out.push(trace);
+    }
+    Ok(out)
+}
+
+/// Parses one trace file held in memory; `path` is used for messages and metadata.
+pub fn parse_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    opts.check()?;
+    let mut report = ReadReport {
+        files: 1,
+        bytes: bytes.len() as u64,
+        ..Default::default()
+    };
+    let raw = parse_raw(bytes, path)?;
+    let traces = to_traces(raw, path, opts, &mut report)?;
+    Ok(DataSet { traces, report })
+}
+
+/// [`parse_bytes`] on text.
+pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    parse_bytes(text.as_bytes(), path, opts)
+}
+
+/// Reads one trace file.
+pub fn read_file(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    let bytes = read_bytes(path)?;
+    parse_bytes(&bytes, path, opts)
+}
+
+/// Reads a trace file, a floor folder (`<floor>/path_data_files/*.txt`), or any directory
+/// holding trace files at any depth (a whole `<site>/<floor>/path_data_files` root).
+/// `.txt` files that do not look like ILC traces are skipped with a warning. Files are read
+/// in parallel and returned in path order.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
+    opts.check()?;
+    if !path.is_dir() {
+        return read_file(path, opts);
+    }
+    let files: Vec<PathBuf> = walk_files(path)?
+        .into_iter()
+        .filter(|f| has_ext(f, "txt"))
+        .collect();
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .clamp(1, 8)
+        .min(files.len().max(1));
+    let chunk = files.len().div_ceil(threads).max(1);
+    let results: Vec<Result<Option<DataSet>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = files
+            .chunks(chunk)
+            .map(|part| {
+                s.spawn(move || {
+                    part.iter()
+                        .map(|f| {
+                            let bytes = read_bytes(f)?;
+                            if !looks_like_ilc(&bytes) {
+                                return Ok(None);
+                            }
+                            parse_bytes(&bytes, f, opts).map(Some)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| vec![Err(Error::data(path, "a reader thread panicked"))])
+            })
+            .collect()
+    });
+    let mut out = DataSet::default();
+    let mut any = false;
+    for (f, r) in files.iter().zip(results) {
+        match r? {
+            Some(ds) => {
+                any = true;
+                out.traces.extend(ds.traces);
+                out.report.merge(ds.report);
+            }
+            None => out
+                .report
+                .warn(format!("{}: not an ILC trace, skipped", f.display())),
+        }
+    }
+    if !any {
+        return Err(Error::data(
+            path,
+            "no ILC trace files (.txt with TYPE_ rows) found",
+        ));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    const FIXTURE: &str = "#\tstartTime:1000000\n\
+#\tSiteID:siteX\tSiteName:Somewhere\tFloorId:f\tFloorName:F2\n\
+#\tBrand:ACME\tModel:Phone1\tAndroidName:8.1.0\tAPILevel:27\t\n\
+1000000\tTYPE_WAYPOINT\t0.0\t0.0\n\
+1000005\tTYPE_DIST1\t0.1\t0.2\t0.3\n\
+1000020\tTYPE_WIFI\tssid\t00:11\t-50\t2412\t1000\n";
+
+    /// Writes a 2.02 s trace: sensors every 20 ms from t = 10 ms, waypoints at 0, 1, 2 s
+    /// (the last written after the sensor rows, as in the real files), one row out of order.
+    fn fixture() -> String {
+        let mut s = FIXTURE.to_string();
+        let mut rows = Vec::new();
+        for k in 0..101 {
+            let t = 1_000_010 + k * 20;
+            let x = k as f64 * 0.1;
+            rows.push(format!("{t}\tTYPE_ACCELEROMETER\t0.1\t0.2\t9.8\t3"));
+            rows.push(format!("{t}\tTYPE_MAGNETIC_FIELD\t{x}\t-30.0\t-40.0\t3"));
+            rows.push(format!("{t}\tTYPE_GYROSCOPE\t0.0\t0.0\t0.01\t3"));
+            rows.push(format!("{t}\tTYPE_ROTATION_VECTOR\t0.0\t0.0\t0.0\t3"));
+            rows.push(format!(
+                "{t}\tTYPE_BEACON\tuuid\t1\t2\t-59\t-80\t1.5\tmac\t{t}"
+            ));
+        }
+        rows.swap(1, 11); // a magnetometer row behind later rows
+        rows.insert(250, "1001000\tTYPE_WAYPOINT\t3.0\t4.0".into());
+        for r in rows {
+            s.push_str(&r);
+            s.push('\n');
+        }
+        s.push_str("1002000\tTYPE_WAYPOINT\t3.0\t10.0\n#\tendTime:1002100\n");
+        s
+    }
+
+    fn path() -> PathBuf {
+        PathBuf::from("/data/siteA/F2/path_data_files/abc.txt")
+    }
+
+    #[test]
+    fn fixture_gives_one_trace_inside_the_waypoint_span() {
+        let ds = parse_str(&fixture(), &path(), &ReadOptions::default()).unwrap();
+        assert_eq!(ds.traces.len(), 1);
+        let t = &ds.traces[0];
+        assert_eq!(t.meta.dataset, "ilc20");
+        assert_eq!(t.meta.building, "siteA");
+        assert_eq!(t.meta.floor.as_deref(), Some("F2"));
+        assert_eq!(t.meta.trial, "abc");
+        assert_eq!(t.meta.device.as_deref(), Some("ACME Phone1"));
+        assert_relative_eq!(t.meta.gt_span_s.unwrap(), 2.0);
+        assert_relative_eq!(t.meta.gt_path_m.unwrap(), 11.0);
+        assert_relative_eq!(t.meta.t0_unix_s.unwrap(), 1000.01, epsilon = 1e-9);
+        // grid from the first sensor sample (10 ms) to the last waypoint (2000 ms)
+        assert_eq!(t.len(), 100);
+        assert_relative_eq!(t.rate_hz, 50.0);
+        // mag x = 0.1 per 20 ms, so at grid time k*20 ms + 10 ms it is 0.1 k
+        assert_relative_eq!(t.mag_ut[7].x, 0.7, epsilon = 1e-9);
+        // position: (0,0) at 0 s -> (3,4) at 1 s; sample 0 is at 10 ms
+        assert_relative_eq!(t.pos_m[0][0], 0.03, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m[0][1], 0.04, epsilon = 1e-9);
+        assert!(t.gyro_rads.is_some());
+        let tr = &ds.report.trials[0];
+        assert_eq!((tr.trial.as_str(), tr.segments, tr.gaps), ("abc", 1, 0));
+        assert_relative_eq!(tr.rates_hz["mag"], 50.0, epsilon = 1e-9);
+        assert_relative_eq!(tr.path_m, 11.0);
+        let q = t.world_from_device.as_ref().unwrap();
+        assert_relative_eq!(q[0].angle(), 0.0, epsilon = 1e-12);
+        t.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_types_are_counted_not_parsed() {
+        let raw = parse_raw(fixture().as_bytes(), &path()).unwrap();
+        assert_eq!(raw.ignored_rows, 2 + 101);
+        assert_eq!(raw.mag.len(), 101);
+        assert!(raw.mag.is_sorted_by_key(|r| r.0));
+        assert_eq!(raw.header.start_time_ms, Some(1_000_000));
+        assert_eq!(raw.header.end_time_ms, Some(1_002_100));
+        assert_eq!(raw.header.site_id.as_deref(), Some("siteX"));
+    }
+
+    #[test]
+    fn header_site_is_used_outside_a_site_floor_layout() {
+        let ds = parse_str(&fixture(), Path::new("loose.txt"), &ReadOptions::default()).unwrap();
+        assert_eq!(ds.traces[0].meta.building, "siteX");
+        assert_eq!(ds.traces[0].meta.floor.as_deref(), Some("F2"));
+    }
+
+    #[test]
+    fn rotation_vector_w_is_reconstructed_device_to_world() {
+        let s = fixture().replace(
+            "TYPE_ROTATION_VECTOR\t0.0\t0.0\t0.0",
+            "TYPE_ROTATION_VECTOR\t0.0\t0.0\t0.5",
+        );
+        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
+        let q = ds.traces[0].world_from_device.as_ref().unwrap()[3];
+        // rotation about z by 2 asin(0.5) = 60 degrees
+        assert_relative_eq!(q.angle(), std::f64::consts::FRAC_PI_3, epsilon = 1e-9);
+        let x_world = q * Vector3::x();
+        assert_relative_eq!(
+            x_world.y,
+            (std::f64::consts::FRAC_PI_3).sin(),
+            epsilon = 1e-9
+        );
+    }
+
+    #[test]
+    fn repeated_timestamps_are_dropped_and_counted() {
+        let s = fixture().replace(
+            "1000030\tTYPE_MAGNETIC_FIELD",
+            "1000030\tTYPE_MAGNETIC_FIELD\t1\t2\t3\t3\n1000030\tTYPE_MAGNETIC_FIELD",
+        );
+        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
+        assert_eq!(
+            ds.report.repairs.get("non_increasing_timestamps_dropped"),
+            Some(&1)
+        );
+    }
+
+    #[test]
+    fn bad_number_names_file_and_line() {
+        let s = fixture().replacen("TYPE_MAGNETIC_FIELD\t0", "TYPE_MAGNETIC_FIELD\tx0", 1);
+        let err = parse_str(&s, &path(), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("/data/siteA/F2/path_data_files/abc.txt:"),
+            "{err}"
+        );
+        assert!(err.contains("column 3"), "{err}");
+    }
+
+    #[test]
+    fn short_row_and_missing_tab_are_errors_with_line() {
+        let s = format!("{FIXTURE}1000100\tTYPE_GYROSCOPE\t0.1\n");
+        let err = parse_str(&s, &path(), &ReadOptions::default()).unwrap_err();
+        assert!(matches!(err, Error::Parse { line: 7, .. }), "{err}");
+        let s = format!("{FIXTURE}garbage\n");
+        let err = parse_str(&s, &path(), &ReadOptions::default()).unwrap_err();
+        assert!(matches!(err, Error::Parse { line: 7, .. }), "{err}");
+    }
+
+    #[test]
+    fn missing_magnetometer_is_a_data_error() {
+        let s: String = fixture()
+            .lines()
+            .filter(|l| !l.contains("TYPE_MAGNETIC_FIELD"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let err = parse_str(&s, &path(), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("TYPE_MAGNETIC_FIELD"), "{err}");
+    }
+
+    #[test]
+    fn a_gap_splits_the_trace_into_segments() {
+        let s: String = fixture()
+            .lines()
+            .filter(|l| {
+                let t: i64 = l
+                    .split('\t')
+                    .next()
+                    .and_then(|x| x.parse().ok())
+                    .unwrap_or(0);
+                !(1_000_500..1_000_900).contains(&t) || l.contains("WAYPOINT")
+            })
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
+        assert_eq!(ds.traces.len(), 2);
+        assert_eq!(ds.traces[1].meta.trial, "abc-s2");
+        assert_eq!(ds.report.repairs.get("segments_split"), Some(&1));
+    }
+
+    #[test]
+    fn crlf_files_parse_like_lf() {
+        let lf = parse_str(&fixture(), &path(), &ReadOptions::default()).unwrap();
+        let crlf = parse_str(
+            &fixture().replace('\n', "\r\n"),
+            &path(),
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(lf.traces, crlf.traces);
+    }
+
+    #[test]
+    fn fast_float_path_matches_std_parse() {
+        for s in [
+            "0",
+            "-0.5",
+            "14.083862",
+            "-35.39734",
+            "0.0023956299",
+            "+3.25",
+            "123456789.123456",
+            "1e-5",
+            "9007199254740993",
+            "1.5E3",
+        ] {
+            assert_eq!(parse_f64(s.as_bytes()), s.parse::<f64>().ok(), "{s}");
+        }
+        for s in ["", "-", ".", "1.2.3", "inf", "NaN", "1,5"] {
+            assert_eq!(parse_f64(s.as_bytes()), None, "{s}");
+        }
+    }
+
+    #[test]
+    fn reading_a_floor_folder_finds_its_traces() {
+        let dir = tempfile::tempdir().unwrap();
+        let pdf = dir.path().join("siteZ").join("B2").join("path_data_files");
+        std::fs::create_dir_all(&pdf).unwrap();
+        std::fs::write(pdf.join("t1.txt"), fixture()).unwrap();
+        std::fs::write(pdf.join("t2.txt"), fixture()).unwrap();
+        std::fs::write(
+            dir.path().join("siteZ").join("B2").join("floor_info.json"),
+            "{}",
+        )
+        .unwrap();
+        let opts = ReadOptions::default();
+        let floor = super::super::read(&dir.path().join("siteZ").join("B2"), &opts).unwrap();
+        assert_eq!(floor.traces.len(), 2);
+        assert_eq!(floor.traces[0].meta.building, "siteZ");
+        let root = super::super::read(dir.path(), &opts).unwrap();
+        assert_eq!(root.traces.len(), 2);
+        assert_eq!(root.report.files, 2);
+        let one = super::super::read(&pdf.join("t2.txt"), &opts).unwrap();
+        assert_eq!(one.traces[0].meta.trial, "t2");
+    }
+
+    /// The shared ILC 2.0 floors (`/work/shared/data/ilc20`), or `None` (with a note) when absent.
+    fn real_root() -> Option<PathBuf> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ilc20");
+        if root.is_dir() {
+            Some(root)
+        } else {
+            eprintln!(
+                "note: {} is absent; skipping the real-data check",
+                root.display()
+            );
+            None
+        }
+    }
+
+    #[test]
+    fn real_floors_reproduce_the_readme_table() {
+        let Some(root) = real_root() else { return };
+        // floor, traces, minutes (2 dp), metres (1 dp), median raw mag Hz (2 dp)
+        let table = [
+            ("site1/B1", 55, "40.61", "2760.7", "49.67"),
+            ("site2/B1", 58, "32.48", "2230.9", "50.36"),
+            ("site2/F6", 61, "37.79", "2643.8", "50.66"),
+        ];
+        for (floor, n, minutes, metres, hz) in table {
+            let ds = super::super::read(&root.join(floor), &ReadOptions::default()).unwrap();
+            let s = crate::io::summarize(&ds.traces);
+            eprintln!(
+                "{floor}: {} traces, {:.2} min, {:.1} m, {:.2} Hz, {} samples",
+                s.traces, s.minutes, s.distance_m, s.rate_hz, s.samples
+            );
+            assert_eq!(s.traces, n, "{floor}");
+            assert_eq!(format!("{:.2}", s.minutes), minutes, "{floor}");
+            assert_eq!(format!("{:.1}", s.distance_m), metres, "{floor}");
+            assert_eq!(format!("{:.2}", s.rate_hz), hz, "{floor}");
+            assert_eq!(s.groups.len(), 1);
+            let (site, fl) = floor.split_once('/').unwrap();
+            assert_eq!(s.groups[0].building, site);
+            assert_eq!(s.groups[0].floor.as_deref(), Some(fl));
+            assert!(ds.report.warnings.is_empty(), "{:?}", ds.report.warnings);
+            for t in &ds.traces {
+                assert_eq!(t.meta.device.as_deref(), Some("OPPO PBCM10"));
+                assert!(t.world_from_device.is_some() && t.gyro_rads.is_some());
+                let m = t.mag_ut.iter().map(|v| v.norm()).sum::<f64>() / t.len() as f64;
+                assert!((20.0..100.0).contains(&m), "{}: mean |M| {m}", t.meta.trial);
+                // resampled duration stays inside the waypoint span, within the first-sample lag
+                let span = t.meta.gt_span_s.unwrap();
+                assert!(
+                    t.duration_s() <= span && t.duration_s() > span - 0.2,
+                    "{}",
+                    t.meta.trial
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn real_unfiltered_traces_read_despite_extra_row_types() {
+        let Some(root) = real_root() else { return };
+        let f = root.join("site1/B1/path_data_files/5ddb93099191710006b5763d.txt");
+        let ds = read_file(&f, &ReadOptions::default()).unwrap();
+        assert_eq!(ds.traces.len(), 1);
+        assert!((ds.traces[0].meta.gt_span_s.unwrap() - 8.10).abs() < 0.01);
+        // world-up from the rotation vector agrees with the accelerometer direction
+        let t = &ds.traces[0];
+        let mut cos = Vec::new();
+        for (q, a) in t.world_from_device.as_ref().unwrap().iter().zip(&t.acc_ms2) {
+            let up_device = q.inverse() * Vector3::z();
+            cos.push(up_device.dot(&a.normalize()));
+        }
+        cos.sort_by(f64::total_cmp);
+        assert!(
+            cos[cos.len() / 2] > 0.95,
+            "median cos {}",
+            cos[cos.len() / 2]
+        );
+    }
+
+    /// Single-core parse throughput on the real files (run with `--ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn real_parse_throughput() {
+        let Some(root) = real_root() else { return };
+        let files: Vec<Vec<u8>> = walk_files(&root)
+            .unwrap()
+            .into_iter()
+            .filter(|f| has_ext(f, "txt"))
+            .map(|f| std::fs::read(f).unwrap())
+            .collect();
+        let bytes: usize = files.iter().map(Vec::len).sum();
+        let p = Path::new("x.txt");
+        for round in 0..3 {
+            let t0 = std::time::Instant::now();
+            let mut rows = 0;
+            for b in &files {
+                rows += parse_raw(b, p).unwrap().mag.len();
+            }
+            let dt = t0.elapsed().as_secs_f64();
+            let t1 = std::time::Instant::now();
+            let opts = ReadOptions::default();
+            let mut n = 0;
+            for b in &files {
+                n += parse_bytes(b, p, &opts).unwrap().traces.len();
+            }
+            let dt_full = t1.elapsed().as_secs_f64();
+            eprintln!(
+                "round {round}: {:.1} MB in {:.3} s: parse_raw {:.0} MB/s ({rows} mag rows); parse+resample {:.0} MB/s ({n} traces)",
+                bytes as f64 / 1e6,
+                dt,
+                bytes as f64 / 1e6 / dt,
+                bytes as f64 / 1e6 / dt_full
+            );
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..2000)) {
+            let _ = parse_bytes(&bytes, Path::new("fuzz.txt"), &ReadOptions::default());
+        }
+
+        #[test]
+        fn mutated_fixture_never_panics(cut in 0usize..20000, byte in proptest::num::u8::ANY) {
+            let mut b = fixture().into_bytes();
+            let i = cut % b.len();
+            b[i] = byte;
+            b.truncate(cut.max(i + 1));
+            let _ = parse_bytes(&b, Path::new("fuzz.txt"), &ReadOptions::default());
+        }
+    }
+}

@@ -1,0 +1,144 @@
+//! [`SynthConfig`]: everything that defines a synthetic data set (with the seed).
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::building::BuildingParams;
+use super::field::FieldParams;
+use super::sensor::SensorParams;
+use super::walk::WalkParams;
+use crate::error::{Error, Result};
+
+/// A synthetic data set: building, field, walks and sensors.
+///
+/// Every table and key is optional in TOML (missing ones take the `sim-csl` defaults);
+/// unknown keys are errors.
+///
+/// ```
+/// use magcore::synth::SynthConfig;
+/// let cfg = SynthConfig::from_toml_str("walks = 3\n[walk]\nspeed_mean_ms = 1.2\n", "x.toml").unwrap();
+/// assert_eq!(cfg.walks, 3);
+/// assert!(SynthConfig::from_toml_str("walkz = 3\n", "x.toml").is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SynthConfig {
+    /// Building name, used as `TraceMeta::building` and as the output directory.
+    pub name: String,
+    /// Number of walks.
+    pub walks: usize,
+    /// Range of walk durations, s (uniform per walk).
+    pub walk_duration_s: [f64; 2],
+    /// The field is evaluated exactly at every `field_eval_stride`-th 50 Hz sample and
+    /// Catmull-Rom interpolated in between (1 = exact everywhere; default 2, i.e. 25 Hz,
+    /// about 5 cm apart at walking speed, interpolation error below 0.01 µT).
+    pub field_eval_stride: usize,
+    /// Perfect sensors (no noise, bias, iron or quantisation), for tests.
+    pub ideal_sensors: bool,
+    /// Building generator.
+    pub building: BuildingParams,
+    /// Magnetic field.
+    pub field: FieldParams,
+    /// Pedestrian and hand-held attitude.
+    pub walk: WalkParams,
+    /// Sensor errors.
+    pub sensor: SensorParams,
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            name: "sim-csl".to_string(),
+            walks: 24,
+            walk_duration_s: [60.0, 90.0],
+            field_eval_stride: 2,
+            ideal_sensors: false,
+            building: BuildingParams::default(),
+            field: FieldParams::default(),
+            walk: WalkParams::default(),
+            sensor: SensorParams::default(),
+        }
+    }
+}
+
+impl SynthConfig {
+    /// Parses a TOML text; `path` only names the source in errors (which give the line and
+    /// the offending key).
+    pub fn from_toml_str(text: &str, path: impl AsRef<Path>) -> Result<SynthConfig> {
+        let cfg: SynthConfig = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+                .unwrap_or(0);
+            Error::data(
+                path.as_ref(),
+                format!("line {line}: {}", e.message().trim()),
+            )
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The configuration as TOML (written beside generated data).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks every parameter; errors name the key.
+    pub fn validate(&self) -> Result<()> {
+        if self.name.is_empty() || self.name.contains(['/', '\\']) || self.name.starts_with('.') {
+            return Err(Error::config(
+                "name",
+                "must be a non-empty file name (no slashes, not starting with '.')",
+            ));
+        }
+        if !(1..=10_000).contains(&self.walks) {
+            return Err(Error::config("walks", "must be 1-10000"));
+        }
+        let [a, b] = self.walk_duration_s;
+        if !(a >= 5.0 && a <= b && b <= 7200.0) {
+            return Err(Error::config(
+                "walk_duration_s",
+                "must be [min, max] with 5 <= min <= max <= 7200 s",
+            ));
+        }
+        if !(1..=5).contains(&self.field_eval_stride) {
+            return Err(Error::config("field_eval_stride", "must be 1-5"));
+        }
+        self.building.validate()?;
+        self.field.validate()?;
+        self.walk.validate()?;
+        self.sensor.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_key_is_named_in_the_error() {
+        let e = SynthConfig::from_toml_str("walks = 2\n[walk]\nspeed_mean = 1.0\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("speed_mean") && e.contains("c.toml") && e.contains("line 3"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn toml_round_trips() {
+        let cfg = SynthConfig::default();
+        let back = SynthConfig::from_toml_str(&cfg.to_toml(), "x").unwrap();
+        assert_eq!(back, cfg);
+    }
+
+    #[test]
+    fn invalid_value_is_rejected_with_its_key() {
+        let e = SynthConfig::from_toml_str("walk_duration_s = [90.0, 60.0]\n", "x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("walk_duration_s"), "{e}");
+    }
+}

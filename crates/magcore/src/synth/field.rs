@@ -1,0 +1,711 @@
+//! [`Field`]: the magnetic flux density of a synthetic building, curl- and divergence-free in
+//! the walking space (B = -grad φ with a harmonic φ).
+//!
+//! B = B0 (Earth, site) + building offset + random harmonic features (floor- and
+//! ceiling-sourced, two length scales) + magnetic dipoles (steel columns as vertical chains,
+//! elevators, stairs, radiators) + optional live loads per session. See
+//! `docs/synthetic-data-physics.md` §3 for the model and its numbers.
+use nalgebra::Vector3;
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::SimRng;
+use super::building::Building;
+use crate::error::{Error, Result};
+
+/// One scale of random harmonic features.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureScale {
+    /// Squared-exponential length scale ℓ, metres.
+    pub length_m: f64,
+    /// Target standard deviation of |B| at the reference height, µT.
+    pub sigma_ut: f64,
+    /// Number of features (>= 256 for a nearly Gaussian field).
+    pub count: usize,
+}
+
+/// Parameters of the field model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldParams {
+    /// Earth field in world ENU, µT (default Urbana IL, mid-2017, WMM2015v2).
+    pub b0_enu_ut: [f64; 3],
+    /// Reference height of the features (hand height), metres.
+    pub z_ref_m: f64,
+    /// Coarse features.
+    pub coarse: FeatureScale,
+    /// Fine features.
+    pub fine: FeatureScale,
+    /// Fraction of features sourced above the ceiling (the rest below the floor).
+    pub ceiling_fraction: f64,
+    /// Rescale each feature scale so that its σ measured along this building's corridor
+    /// axes at `z_ref_m` equals the target (removes the sampling scatter of small buildings).
+    pub calibrate_sigma: bool,
+    /// Per-seed jitter of the coarse σ, ± µT (uniform).
+    pub sigma_jitter_ut: f64,
+    /// Building-wide offset, σ per axis, µT.
+    pub offset_sigma_ut: f64,
+    /// Ceiling height, metres (columns span floor to ceiling).
+    pub ceiling_m: f64,
+    /// Median induced moment of a column (pointing down), A·m².
+    pub column_moment_am2: f64,
+    /// Log-normal σ of the column moment.
+    pub column_moment_log_sigma: f64,
+    /// Dipoles per column chain.
+    pub column_segments: usize,
+    /// Remanent moment per column segment, σ per axis, A·m².
+    pub column_remanent_am2: f64,
+    /// Elevator shaft moment range, A·m² (3 dipoles share it).
+    pub elevator_moment_am2: [f64; 2],
+    /// Stair steel moment range, A·m² (3 dipoles share it).
+    pub stair_moment_am2: [f64; 2],
+    /// Radiator moment range, A·m².
+    pub radiator_moment_am2: [f64; 2],
+    /// Live-load moment range, A·m².
+    pub live_load_moment_am2: [f64; 2],
+}
+
+impl Default for FieldParams {
+    fn default() -> Self {
+        FieldParams {
+            b0_enu_ut: [-1.09, 19.96, -48.98],
+            z_ref_m: 1.1,
+            coarse: FeatureScale {
+                length_m: 2.5,
+                sigma_ut: 5.0,
+                count: 256,
+            },
+            fine: FeatureScale {
+                length_m: 0.8,
+                sigma_ut: 2.5,
+                count: 256,
+            },
+            ceiling_fraction: 0.3,
+            calibrate_sigma: true,
+            sigma_jitter_ut: 1.0,
+            offset_sigma_ut: 3.0,
+            ceiling_m: 3.6,
+            column_moment_am2: 300.0,
+            column_moment_log_sigma: 0.4,
+            column_segments: 12,
+            column_remanent_am2: 30.0,
+            elevator_moment_am2: [1000.0, 3000.0],
+            stair_moment_am2: [100.0, 300.0],
+            radiator_moment_am2: [5.0, 50.0],
+            live_load_moment_am2: [10.0, 100.0],
+        }
+    }
+}
+
+impl FieldParams {
+    /// Checks the ranges; errors name the key (`field.<name>`).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |k: &str, m: &str| Err(Error::config(format!("field.{k}"), m.to_string()));
+        if !self.b0_enu_ut.iter().all(|v| v.is_finite())
+            || Vector3::from(self.b0_enu_ut).norm() > 200.0
+        {
+            return bad("b0_enu_ut", "must be finite with |B0| <= 200 µT");
+        }
+        if !(0.3..=3.0).contains(&self.z_ref_m) {
+            return bad("z_ref_m", "must be 0.3-3 m");
+        }
+        for (k, s) in [("coarse", &self.coarse), ("fine", &self.fine)] {
+            if !(0.1..=50.0).contains(&s.length_m) {
+                return bad(&format!("{k}.length_m"), "must be 0.1-50 m");
+            }
+            if !(0.0..=50.0).contains(&s.sigma_ut) {
+                return bad(&format!("{k}.sigma_ut"), "must be 0-50 µT");
+            }
+            if s.count > 100_000 {
+                return bad(&format!("{k}.count"), "must be at most 100000");
+            }
+        }
+        if !(0.0..=1.0).contains(&self.ceiling_fraction) {
+            return bad("ceiling_fraction", "must be 0-1");
+        }
+        if !(0.0..=10.0).contains(&self.sigma_jitter_ut)
+            || self.sigma_jitter_ut > self.coarse.sigma_ut
+        {
+            return bad(
+                "sigma_jitter_ut",
+                "must be 0-10 µT and at most coarse.sigma_ut",
+            );
+        }
+        if !(0.0..=50.0).contains(&self.offset_sigma_ut) {
+            return bad("offset_sigma_ut", "must be 0-50 µT");
+        }
+        if !(2.0..=10.0).contains(&self.ceiling_m) || self.ceiling_m <= self.z_ref_m + 0.5 {
+            return bad("ceiling_m", "must be 2-10 m and above z_ref_m + 0.5");
+        }
+        if !(0.0..=1e5).contains(&self.column_moment_am2)
+            || !(0.0..=2.0).contains(&self.column_moment_log_sigma)
+        {
+            return bad("column_moment_am2", "moment 0-1e5 A·m², log sigma 0-2");
+        }
+        if !(1..=100).contains(&self.column_segments) {
+            return bad("column_segments", "must be 1-100");
+        }
+        if !(0.0..=1e4).contains(&self.column_remanent_am2) {
+            return bad("column_remanent_am2", "must be 0-1e4 A·m²");
+        }
+        for (k, r) in [
+            ("elevator_moment_am2", self.elevator_moment_am2),
+            ("stair_moment_am2", self.stair_moment_am2),
+            ("radiator_moment_am2", self.radiator_moment_am2),
+            ("live_load_moment_am2", self.live_load_moment_am2),
+        ] {
+            if !(r[0] >= 0.0 && r[0] <= r[1] && r[1] <= 1e5) {
+                return bad(k, "must be [min, max] with 0 <= min <= max <= 1e5 A·m²");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One harmonic feature with precomputed constants.
+#[derive(Debug, Clone, PartialEq)]
+struct Feature {
+    kx: f64,
+    ky: f64,
+    /// Signed decay rate: -κ for floor sources, +κ for ceiling sources (E = exp(decay·Δz)).
+    decay: f64,
+    phase: f64,
+    /// a·kx, a·ky, a·κ·(+1 floor, -1 ceiling).
+    ax: f64,
+    ay: f64,
+    az: f64,
+    /// a (for the potential).
+    a: f64,
+}
+
+/// Rescales `features` so that the standard deviation of their first-order |B| change
+/// (b̂0·ΔB) sampled along the corridor axes of `building` at `z` equals `sigma`: the
+/// building then has its target σ whatever the draw (scaling keeps curl and div at 0).
+fn calibrate(features: &mut [Feature], sigma: f64, building: &Building, b0_hat: Vector3<f64>, z: f64) {
+    let mut vals = Vec::new();
+    for c in &building.corridors {
+        let (a, b) = (building.nodes[c.a], building.nodes[c.b]);
+        let l = super::building::dist(a, b);
+        let n = (l / 0.25).ceil().max(1.0) as usize;
+        for i in 0..n {
+            let u = (i as f64 + 0.5) / n as f64;
+            let p = Vector3::new(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), z);
+            let (mut bx, mut by, mut bz) = (0.0, 0.0, 0.0);
+            for f in features.iter() {
+                let (s, co) = (f.kx * p.x + f.ky * p.y + f.phase).sin_cos();
+                bx += f.ax * s;
+                by += f.ay * s;
+                bz += f.az * co;
+            }
+            vals.push(b0_hat.dot(&Vector3::new(bx, by, bz)));
+        }
+    }
+    if vals.len() < 2 {
+        return;
+    }
+    let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+    let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
+    if sd > 1e-12 {
+        let k = sigma / sd;
+        for f in features.iter_mut() {
+            f.ax *= k;
+            f.ay *= k;
+            f.az *= k;
+            f.a *= k;
+        }
+    }
+}
+
+/// A point dipole.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dipole {
+    /// Position (ENU), metres.
+    pub pos: Vector3<f64>,
+    /// Moment, A·m².
+    pub moment: Vector3<f64>,
+}
+
+impl Dipole {
+    /// Flux density at `p`, µT (µ0/4π = 1e-7 T·m/A).
+    #[inline]
+    pub fn b_ut(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let r = p - self.pos;
+        let r2 = r.norm_squared();
+        let inv_r = 1.0 / r2.sqrt();
+        let inv_r3 = inv_r * inv_r * inv_r;
+        let mr = self.moment.dot(&r) / r2;
+        (r * (3.0 * mr) - self.moment) * (0.1 * inv_r3)
+    }
+}
+
+/// The magnetic field of a building (static part plus live loads per session).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Field {
+    b0: Vector3<f64>,
+    offset: Vector3<f64>,
+    z_ref: f64,
+    features: Vec<Feature>,
+    dipoles: Vec<Dipole>,
+    live: Vec<Vec<Dipole>>,
+}
+
+fn gauss(rng: &mut SimRng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+fn uniform(rng: &mut SimRng, r: [f64; 2]) -> f64 {
+    r[0] + (r[1] - r[0]) * rng.random::<f64>()
+}
+
+impl Field {
+    /// Builds the field of `building` from `params` with `rng`.
+    pub fn new(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Result<Field> {
+        params.validate()?;
+        let b0 = Vector3::from(params.b0_enu_ut);
+        let b0n = b0.norm().max(1e-9);
+        // Inclination: sin I = -Bz/|B| (down component over total).
+        let sin_i = (-b0.z / b0n).clamp(-1.0, 1.0);
+        let f_i = (1.0 - sin_i * sin_i) / 4.0 + sin_i * sin_i / 2.0;
+        let l_building = building.footprint_m[0].max(building.footprint_m[1]);
+        let k_min = 2.0 * std::f64::consts::PI / l_building;
+        let jitter = (2.0 * rng.random::<f64>() - 1.0) * params.sigma_jitter_ut;
+        let mut features = Vec::new();
+        for (scale, sigma) in [
+            (&params.coarse, params.coarse.sigma_ut + jitter),
+            (&params.fine, params.fine.sigma_ut),
+        ] {
+            let n = scale.count;
+            if n == 0 {
+                continue;
+            }
+            let first = features.len();
+            let mut made = 0;
+            while made < n {
+                let kx = gauss(rng) / scale.length_m;
+                let ky = gauss(rng) / scale.length_m;
+                let kappa = kx.hypot(ky);
+                if kappa < k_min {
+                    continue;
+                }
+                let phase = rng.random::<f64>() * std::f64::consts::TAU;
+                let ceiling = rng.random::<f64>() < params.ceiling_fraction;
+                let a = sigma / (kappa * (n as f64 * f_i).sqrt());
+                let (decay, sz) = if ceiling {
+                    (kappa, -1.0)
+                } else {
+                    (-kappa, 1.0)
+                };
+                features.push(Feature {
+                    kx,
+                    ky,
+                    decay,
+                    phase,
+                    ax: a * kx,
+                    ay: a * ky,
+                    az: sz * a * kappa,
+                    a,
+                });
+                made += 1;
+            }
+            if params.calibrate_sigma {
+                calibrate(&mut features[first..], sigma, building, b0 / b0n, params.z_ref_m);
+            }
+        }
+        let offset = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.offset_sigma_ut;
+        let mut dipoles = Vec::new();
+        let ns = params.column_segments;
+        let dz = params.ceiling_m / ns as f64;
+        for c in &building.columns {
+            let m_ind =
+                params.column_moment_am2 * (params.column_moment_log_sigma * gauss(rng)).exp();
+            for s in 0..ns {
+                let z = (s as f64 + 0.5) * dz;
+                let rem =
+                    Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.column_remanent_am2;
+                dipoles.push(Dipole {
+                    pos: Vector3::new(c[0], c[1], z),
+                    moment: Vector3::new(0.0, 0.0, -m_ind / ns as f64) + rem,
+                });
+            }
+        }
+        let mut cluster = |rng: &mut SimRng,
+                           at: &[f64; 2],
+                           range: [f64; 2],
+                           k: usize,
+                           spread: f64,
+                           z: [f64; 2]| {
+            let total = uniform(rng, range);
+            for _ in 0..k {
+                let dir = Vector3::new(0.5 * gauss(rng), 0.5 * gauss(rng), -1.0 + 0.5 * gauss(rng));
+                let moment = dir.normalize() * (total / k as f64);
+                let pos = Vector3::new(
+                    at[0] + spread * gauss(rng),
+                    at[1] + spread * gauss(rng),
+                    uniform(rng, z),
+                );
+                dipoles.push(Dipole { pos, moment });
+            }
+        };
+        for e in &building.elevators {
+            cluster(rng, e, params.elevator_moment_am2, 3, 0.3, [0.5, 3.0]);
+        }
+        for s in &building.stairs {
+            cluster(rng, s, params.stair_moment_am2, 3, 0.3, [0.2, 3.0]);
+        }
+        for r in &building.radiators {
+            cluster(rng, r, params.radiator_moment_am2, 1, 0.0, [0.4, 0.4]);
+        }
+        let live = building
+            .live_loads
+            .iter()
+            .map(|session| {
+                session
+                    .iter()
+                    .map(|p| {
+                        let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng));
+                        let moment =
+                            dir / dir.norm().max(1e-9) * uniform(rng, params.live_load_moment_am2);
+                        Dipole {
+                            pos: Vector3::new(p[0], p[1], 0.5),
+                            moment,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Field {
+            b0,
+            offset,
+            z_ref: params.z_ref_m,
+            features,
+            dipoles,
+            live,
+        })
+    }
+
+    /// Earth field of the site, world ENU, µT.
+    pub fn earth_ut(&self) -> Vector3<f64> {
+        self.b0
+    }
+
+    /// Number of harmonic features and of static dipoles.
+    pub fn sizes(&self) -> (usize, usize) {
+        (self.features.len(), self.dipoles.len())
+    }
+
+    /// Static dipoles (columns, elevators, stairs, radiators).
+    pub fn dipoles(&self) -> &[Dipole] {
+        &self.dipoles
+    }
+
+    /// Number of live-load sessions (0 when there are no live loads).
+    pub fn sessions(&self) -> usize {
+        self.live.len()
+    }
+
+    /// Static flux density at `p` (world ENU, metres), µT, without live loads.
+    pub fn b_ut(&self, p: Vector3<f64>) -> Vector3<f64> {
+        self.b0 + self.offset + self.features_ut(&p) + self.dipoles_ut(&p, &self.dipoles)
+    }
+
+    /// Flux density at `p` with the live loads of `session` (sessions wrap around; no live
+    /// loads configured gives [`Field::b_ut`]).
+    pub fn b_ut_session(&self, p: Vector3<f64>, session: usize) -> Vector3<f64> {
+        let b = self.b_ut(p);
+        if self.live.is_empty() {
+            b
+        } else {
+            b + self.dipoles_ut(&p, &self.live[session % self.live.len()])
+        }
+    }
+
+    /// Sum of the harmonic features at `p`, µT.
+    pub(crate) fn features_ut(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let dz = p.z - self.z_ref;
+        let (mut bx, mut by, mut bz) = (0.0, 0.0, 0.0);
+        for f in &self.features {
+            let e = (f.decay * dz).exp();
+            let (s, c) = (f.kx * p.x + f.ky * p.y + f.phase).sin_cos();
+            let es = e * s;
+            bx += f.ax * es;
+            by += f.ay * es;
+            bz += f.az * e * c;
+        }
+        Vector3::new(bx, by, bz)
+    }
+
+    /// Scalar potential of the features (B_features = -grad φ), µT·m.
+    #[cfg(test)]
+    pub(crate) fn features_potential(&self, p: &Vector3<f64>) -> f64 {
+        let dz = p.z - self.z_ref;
+        self.features
+            .iter()
+            .map(|f| f.a * (f.decay * dz).exp() * (f.kx * p.x + f.ky * p.y + f.phase).cos())
+            .sum()
+    }
+
+    /// Sum of the given dipoles at `p`, µT.
+    pub(crate) fn dipoles_ut(&self, p: &Vector3<f64>, dipoles: &[Dipole]) -> Vector3<f64> {
+        dipoles
+            .iter()
+            .fold(Vector3::zeros(), |acc, d| acc + d.b_ut(p))
+    }
+
+    /// Distance from `p` to the nearest dipole (static or live), metres.
+    pub fn min_dipole_distance(&self, p: Vector3<f64>) -> f64 {
+        self.dipoles
+            .iter()
+            .chain(self.live.iter().flatten())
+            .map(|d| (d.pos - p).norm())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// |B| (static field) on a grid at height `z`: `x = x0 + ix·res_m` for `ix < nx` (up to
+    /// `x1`), same for y; returns `(nx, ny, values)` with `values[iy * nx + ix]` (rows are
+    /// computed in parallel; an invalid grid gives `(0, 0, [])`).
+    pub fn magnitude_grid(
+        &self,
+        x0: f64,
+        x1: f64,
+        y0: f64,
+        y1: f64,
+        res_m: f64,
+        z: f64,
+    ) -> (usize, usize, Vec<f64>) {
+        if !(res_m > 0.0 && x1 >= x0 && y1 >= y0 && res_m.is_finite()) {
+            return (0, 0, Vec::new());
+        }
+        let nx = ((x1 - x0) / res_m).floor() as usize + 1;
+        let ny = ((y1 - y0) / res_m).floor() as usize + 1;
+        let row = |iy: usize| -> Vec<f64> {
+            (0..nx)
+                .map(|ix| {
+                    self.b_ut(Vector3::new(
+                        x0 + ix as f64 * res_m,
+                        y0 + iy as f64 * res_m,
+                        z,
+                    ))
+                    .norm()
+                })
+                .collect()
+        };
+        let threads = std::thread::available_parallelism()
+            .map(|t| t.get())
+            .unwrap_or(1)
+            .clamp(1, 8)
+            .min(ny);
+        let mut rows: Vec<Vec<f64>> = vec![Vec::new(); ny];
+        std::thread::scope(|scope| {
+            let row = &row;
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    scope.spawn(move || {
+                        (t..ny)
+                            .step_by(threads)
+                            .map(|iy| (iy, row(iy)))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            for h in handles {
+                if let Ok(done) = h.join() {
+                    for (iy, r) in done {
+                        rows[iy] = r;
+                    }
+                }
+            }
+        });
+        let v: Vec<f64> = rows.into_iter().flatten().collect();
+        if v.len() != nx * ny {
+            return (0, 0, Vec::new());
+        }
+        (nx, ny, v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::building::BuildingParams;
+    use rand::SeedableRng;
+
+    fn field() -> (Building, Field) {
+        let mut rng = SimRng::seed_from_u64(11);
+        let b = Building::generate("t", &BuildingParams::default(), &mut rng).unwrap();
+        let f = Field::new(&FieldParams::default(), &b, &mut rng).unwrap();
+        (b, f)
+    }
+
+    /// Jacobian J[i][j] = dB_i/dx_j by central differences.
+    fn jacobian(
+        g: impl Fn(Vector3<f64>) -> Vector3<f64>,
+        p: Vector3<f64>,
+        h: f64,
+    ) -> [[f64; 3]; 3] {
+        let mut j = [[0.0; 3]; 3];
+        for k in 0..3 {
+            let mut e = Vector3::zeros();
+            e[k] = h;
+            let d = (g(p + e) - g(p - e)) / (2.0 * h);
+            for i in 0..3 {
+                j[i][k] = d[i];
+            }
+        }
+        j
+    }
+
+    fn div_curl(j: &[[f64; 3]; 3]) -> (f64, f64) {
+        let div = j[0][0] + j[1][1] + j[2][2];
+        let curl = Vector3::new(j[2][1] - j[1][2], j[0][2] - j[2][0], j[1][0] - j[0][1]);
+        (div.abs(), curl.norm())
+    }
+
+    fn points() -> Vec<Vector3<f64>> {
+        let mut rng = SimRng::seed_from_u64(3);
+        (0..40)
+            .map(|_| {
+                Vector3::new(
+                    40.0 * rng.random::<f64>(),
+                    25.0 * rng.random::<f64>(),
+                    0.8 + 0.6 * rng.random::<f64>(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn features_are_curl_and_divergence_free() {
+        let (_, f) = field();
+        for p in points() {
+            let (div, curl) = div_curl(&jacobian(|q| f.features_ut(&q), p, 1e-3));
+            assert!(
+                div < 1e-4 && curl < 1e-4,
+                "div {div} curl {curl} µT/m at {p:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn features_are_minus_gradient_of_potential() {
+        let (_, f) = field();
+        let h = 1e-3;
+        for p in points() {
+            let mut g = Vector3::zeros();
+            for k in 0..3 {
+                let mut e = Vector3::zeros();
+                e[k] = h;
+                g[k] =
+                    (f.features_potential(&(p + e)) - f.features_potential(&(p - e))) / (2.0 * h);
+            }
+            let err = (f.features_ut(&p) + g).norm();
+            assert!(err < 1e-4, "|B + grad φ| = {err} µT");
+        }
+    }
+
+    #[test]
+    fn dipoles_are_curl_and_divergence_free_away_from_sources() {
+        let (_, f) = field();
+        let mut tested = 0;
+        for p in points() {
+            let r = f.min_dipole_distance(p);
+            if r < 0.3 {
+                continue;
+            }
+            let jac = jacobian(|q| f.dipoles_ut(&q, f.dipoles()), p, 1e-3 * r);
+            let scale = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+            let (div, curl) = div_curl(&jac);
+            assert!(
+                div < 1e-5 * scale && curl < 1e-5 * scale,
+                "div {div} curl {curl} |grad B| {scale}"
+            );
+            tested += 1;
+        }
+        assert!(tested > 20);
+    }
+
+    #[test]
+    fn single_dipole_matches_textbook_values() {
+        let d = Dipole {
+            pos: Vector3::zeros(),
+            moment: Vector3::new(0.0, 0.0, 100.0),
+        };
+        assert!((d.b_ut(&Vector3::new(0.0, 0.0, 1.0)).z - 20.0).abs() < 1e-12);
+        assert!((d.b_ut(&Vector3::new(1.0, 0.0, 0.0)).z + 10.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn feature_field_has_the_target_sigma_of_magnitude() {
+        // Features only (no dipoles, no offset), along a long line at z_ref.
+        let b = Building::generate(
+            "t",
+            &BuildingParams::default(),
+            &mut SimRng::seed_from_u64(1),
+        )
+        .unwrap();
+        let params = FieldParams {
+            sigma_jitter_ut: 0.0,
+            calibrate_sigma: false,
+            fine: FeatureScale {
+                length_m: 0.8,
+                sigma_ut: 0.0,
+                count: 0,
+            },
+            ..Default::default()
+        };
+        let b = Building {
+            columns: vec![],
+            elevators: vec![],
+            stairs: vec![],
+            ..b
+        };
+        let f = Field::new(&params, &b, &mut SimRng::seed_from_u64(2)).unwrap();
+        let f = Field {
+            offset: Vector3::zeros(),
+            ..f
+        };
+        let mags: Vec<f64> = (0..20_000)
+            .map(|i| {
+                f.b_ut(Vector3::new(i as f64 * 0.1, 0.37 * i as f64 * 0.1, 1.1))
+                    .norm()
+            })
+            .collect();
+        let mean = mags.iter().sum::<f64>() / mags.len() as f64;
+        let sd = (mags.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / mags.len() as f64).sqrt();
+        assert!((3.8..6.2).contains(&sd), "σ|B| = {sd}");
+    }
+
+    #[test]
+    fn calibrated_features_have_the_target_sigma_along_the_corridors() {
+        let mut rng = SimRng::seed_from_u64(4);
+        let b = Building::generate("t", &BuildingParams::default(), &mut rng).unwrap();
+        let params = FieldParams { sigma_jitter_ut: 0.0, ..Default::default() };
+        let f = Field::new(&params, &b, &mut rng).unwrap();
+        let bhat = f.earth_ut().normalize();
+        let (coarse, fine) = f.features.split_at(params.coarse.count);
+        for (set, target) in [(coarse, 5.0), (fine, 2.5)] {
+            let g = Field { features: set.to_vec(), ..f.clone() };
+            let mut vals = Vec::new();
+            for c in &b.corridors {
+                let (p, q) = (b.nodes[c.a], b.nodes[c.b]);
+                for i in 0..40 {
+                    let u = (i as f64 + 0.5) / 40.0;
+                    let x = Vector3::new(p[0] + u * (q[0] - p[0]), p[1] + u * (q[1] - p[1]), 1.1);
+                    vals.push(bhat.dot(&g.features_ut(&x)));
+                }
+            }
+            let m = vals.iter().sum::<f64>() / vals.len() as f64;
+            let sd = (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
+            assert!((sd / target - 1.0).abs() < 0.05, "σ {sd} vs target {target}");
+        }
+    }
+
+    #[test]
+    fn magnitude_grid_has_the_documented_layout() {
+        let (_, f) = field();
+        let (nx, ny, v) = f.magnitude_grid(0.0, 2.0, 1.0, 2.0, 0.5, 1.1);
+        assert_eq!((nx, ny, v.len()), (5, 3, 15));
+        assert!((v[2 * nx + 1] - f.b_ut(Vector3::new(0.5, 2.0, 1.1)).norm()).abs() < 1e-12);
+    }
+}

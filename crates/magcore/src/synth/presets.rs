@@ -1,0 +1,126 @@
+//! [`Preset`]: the three built-in buildings, ranked like MagPIE's CSL < Talbot < Loomis.
+use serde::{Deserialize, Serialize};
+
+use super::building::BuildingParams;
+use super::config::SynthConfig;
+use crate::error::{Error, Result};
+
+/// A built-in synthetic building with its walks.
+///
+/// | preset | footprint | lines | width | columns | elevators / stairs / radiators | walks x duration |
+/// |---|---|---|---|---|---|---|
+/// | `sim-csl` | 40 x 25 m | 4 x 3 | 2.2 m | 7.5 m | 1 / 2 / no | 24 x 60-90 s (30 min) |
+/// | `sim-talbot` | 70 x 40 m | 5 x 3 | 2.5 m | 6.5 m | 2 / 3 / yes | 28 x 60-90 s (35 min) |
+/// | `sim-loomis` | 110 x 60 m | 6 x 4 | 2.7 m | 8 m | 3 / 4 / yes | 30 x 75-105 s (45 min) |
+///
+/// ```
+/// use magcore::synth::Preset;
+/// let p = Preset::from_name("sim-talbot").unwrap();
+/// assert_eq!(p.config().name, "sim-talbot");
+/// assert!(Preset::from_name("talbot").unwrap_err().to_string().contains("sim-loomis"));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Preset {
+    /// Small building (CSL-like).
+    SimCsl,
+    /// Medium building (Talbot-like).
+    SimTalbot,
+    /// Large building (Loomis-like).
+    SimLoomis,
+}
+
+impl Preset {
+    /// All presets, smallest first.
+    pub const ALL: [Preset; 3] = [Preset::SimCsl, Preset::SimTalbot, Preset::SimLoomis];
+
+    /// The preset's name (`sim-csl`, `sim-talbot`, `sim-loomis`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::SimCsl => "sim-csl",
+            Preset::SimTalbot => "sim-talbot",
+            Preset::SimLoomis => "sim-loomis",
+        }
+    }
+
+    /// Looks a preset up by name; the error lists the allowed names.
+    pub fn from_name(name: &str) -> Result<Preset> {
+        Preset::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+                Error::config(
+                    "preset",
+                    format!("unknown preset {name:?}; allowed: {}", names.join(", ")),
+                )
+            })
+    }
+
+    /// The preset's fixed default seed.
+    pub fn default_seed(self) -> u64 {
+        match self {
+            Preset::SimCsl => 0x0C51_2017,
+            Preset::SimTalbot => 0x7A1B_2017,
+            Preset::SimLoomis => 0x1003_2017,
+        }
+    }
+
+    /// The preset's configuration.
+    pub fn config(self) -> SynthConfig {
+        let base = SynthConfig::default();
+        match self {
+            Preset::SimCsl => base,
+            Preset::SimTalbot => SynthConfig {
+                name: self.name().to_string(),
+                walks: 28,
+                walk_duration_s: [60.0, 90.0],
+                building: BuildingParams {
+                    footprint_m: [70.0, 40.0],
+                    lines_x: 5,
+                    lines_y: 3,
+                    corridor_width_m: 2.5,
+                    drop_fraction: 0.25,
+                    column_grid_m: 6.5,
+                    elevators: 2,
+                    stairs: 3,
+                    radiators: true,
+                    ..BuildingParams::default()
+                },
+                ..base
+            },
+            Preset::SimLoomis => SynthConfig {
+                name: self.name().to_string(),
+                walks: 30,
+                walk_duration_s: [75.0, 105.0],
+                building: BuildingParams {
+                    footprint_m: [110.0, 60.0],
+                    lines_x: 6,
+                    lines_y: 4,
+                    corridor_width_m: 2.7,
+                    drop_fraction: 0.35,
+                    column_grid_m: 8.0,
+                    elevators: 3,
+                    stairs: 4,
+                    radiators: true,
+                    ..BuildingParams::default()
+                },
+                ..base
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preset_names_round_trip_and_configs_validate() {
+        for p in Preset::ALL {
+            assert_eq!(Preset::from_name(p.name()).unwrap(), p);
+            let c = p.config();
+            assert_eq!(c.name, p.name());
+            c.validate().unwrap();
+        }
+    }
+}

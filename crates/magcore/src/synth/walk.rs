@@ -1,0 +1,733 @@
+//! Hand-held walks: a pedestrian on a random route of the corridor graph, with the phone's
+//! true trajectory, attitude, specific force and body rates (docs/synthetic-data-physics.md
+//! §4-5).
+//!
+//! The motion is written as positions and attitudes at 100 Hz by formula; the world
+//! acceleration is their second difference and the body rate the first difference of the
+//! attitude, so the inertial signals agree with the trajectory. Pairs of 100 Hz samples are
+//! then averaged to 50 Hz (a 2-tap box FIR, not plain dropping).
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::SimRng;
+use super::building::Building;
+use crate::error::{Error, Result};
+
+/// Standard gravity, m/s².
+pub const GRAVITY_MS2: f64 = 9.81;
+
+/// How the phone is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pose {
+    /// Survey pose, screen up and nearly level (tilt about 6°).
+    SurveyFlat,
+    /// Reading pose, top edge raised by about 30°.
+    Reading,
+}
+
+/// Parameters of the pedestrian and of the hand-held attitude.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WalkParams {
+    /// Mean cruise speed over walks, m/s.
+    pub speed_mean_ms: f64,
+    /// Standard deviation of the cruise speed over walks, m/s.
+    pub speed_sd_ms: f64,
+    /// Clip range of the cruise speed, m/s.
+    pub speed_range_ms: [f64; 2],
+    /// Mean cadence (steps per second), Hz.
+    pub cadence_mean_hz: f64,
+    /// Standard deviation of the cadence over walks, Hz.
+    pub cadence_sd_hz: f64,
+    /// Turn law constant K in v = min(v_cruise, K·R^(1/3)), m^(2/3)/s.
+    pub turn_k: f64,
+    /// Corner fillet radius, metres.
+    pub corner_radius_m: f64,
+    /// Longitudinal acceleration limit of the speed profile, m/s².
+    pub accel_limit_ms2: f64,
+    /// Standing time at the start of each walk, s.
+    pub stand_s: f64,
+    /// Time to reach walking speed after standing, s.
+    pub start_ramp_s: f64,
+    /// Mean phone height, metres.
+    pub z_hand_m: f64,
+    /// Per-walker σ of the phone height, metres (clipped to ±2σ).
+    pub z_hand_sd_m: f64,
+    /// Vertical specific-force fundamental a_v1 (mean), m/s² (bounce A_z = a_v1 / (2πf)²).
+    pub bounce_ms2: f64,
+    /// Relative amplitude of the bounce's second harmonic.
+    pub bounce_h2: f64,
+    /// Lateral sway amplitude at f/2, metres.
+    pub sway_m: f64,
+    /// Step-synchronous surge (relative speed modulation at f).
+    pub surge: f64,
+    /// σ of the per-walk lateral offset from the corridor axis, metres.
+    pub lateral_sd_m: f64,
+    /// Time constant of the lateral offset drift, s.
+    pub lateral_tau_s: f64,
+    /// Hand pose.
+    pub pose: Pose,
+    /// σ of the per-walk heading offset, degrees.
+    pub heading_offset_sd_deg: f64,
+    /// σ of the heading OU drift, degrees.
+    pub heading_drift_sd_deg: f64,
+    /// Time constant of the heading drift, s.
+    pub heading_drift_tau_s: f64,
+    /// Pitch wobble rms at f, degrees.
+    pub pitch_wobble_deg: f64,
+    /// Roll wobble rms at f/2, degrees.
+    pub roll_wobble_deg: f64,
+    /// Yaw wobble rms at f/2, degrees.
+    pub yaw_wobble_deg: f64,
+    /// Re-grip rate (tilt changes of 10-16° within 2 s), per minute.
+    pub regrips_per_min: f64,
+}
+
+impl Default for WalkParams {
+    fn default() -> Self {
+        WalkParams {
+            speed_mean_ms: 1.14,
+            speed_sd_ms: 0.2,
+            speed_range_ms: [0.7, 1.6],
+            cadence_mean_hz: 1.86,
+            cadence_sd_hz: 0.08,
+            turn_k: 1.0,
+            corner_radius_m: 1.0,
+            accel_limit_ms2: 0.5,
+            stand_s: 1.0,
+            start_ramp_s: 1.5,
+            z_hand_m: 1.1,
+            z_hand_sd_m: 0.05,
+            bounce_ms2: 3.5,
+            bounce_h2: 0.3,
+            sway_m: 0.02,
+            surge: 0.05,
+            lateral_sd_m: 0.2,
+            lateral_tau_s: 8.0,
+            pose: Pose::SurveyFlat,
+            heading_offset_sd_deg: 5.0,
+            heading_drift_sd_deg: 3.0,
+            heading_drift_tau_s: 5.0,
+            pitch_wobble_deg: 2.5,
+            roll_wobble_deg: 0.9,
+            yaw_wobble_deg: 2.2,
+            regrips_per_min: 0.85,
+        }
+    }
+}
+
+impl WalkParams {
+    /// Checks the ranges; errors name the key (`walk.<name>`).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |k: &str, m: &str| Err(Error::config(format!("walk.{k}"), m.to_string()));
+        let r = self.speed_range_ms;
+        if !(r[0] >= 0.2 && r[0] <= r[1] && r[1] <= 3.0) {
+            return bad("speed_range_ms", "must be [min, max] within 0.2-3 m/s");
+        }
+        if !(r[0]..=r[1]).contains(&self.speed_mean_ms) || !(0.0..=1.0).contains(&self.speed_sd_ms)
+        {
+            return bad(
+                "speed_mean_ms",
+                "mean must lie in speed_range_ms, sd 0-1 m/s",
+            );
+        }
+        if !(1.0..=3.0).contains(&self.cadence_mean_hz)
+            || !(0.0..=0.5).contains(&self.cadence_sd_hz)
+        {
+            return bad("cadence_mean_hz", "mean must be 1-3 Hz, sd 0-0.5 Hz");
+        }
+        if !(0.3..=3.0).contains(&self.turn_k) {
+            return bad("turn_k", "must be 0.3-3");
+        }
+        if !(0.3..=2.0).contains(&self.corner_radius_m) {
+            return bad("corner_radius_m", "must be 0.3-2 m");
+        }
+        if !(0.1..=3.0).contains(&self.accel_limit_ms2) {
+            return bad("accel_limit_ms2", "must be 0.1-3 m/s²");
+        }
+        if !(0.0..=60.0).contains(&self.stand_s) || !(0.2..=10.0).contains(&self.start_ramp_s) {
+            return bad("stand_s", "stand_s 0-60 s, start_ramp_s 0.2-10 s");
+        }
+        if !(0.5..=2.0).contains(&self.z_hand_m) || !(0.0..=0.2).contains(&self.z_hand_sd_m) {
+            return bad("z_hand_m", "z_hand_m 0.5-2 m, z_hand_sd_m 0-0.2 m");
+        }
+        if !(0.0..=10.0).contains(&self.bounce_ms2) || !(0.0..=1.0).contains(&self.bounce_h2) {
+            return bad("bounce_ms2", "bounce 0-10 m/s², second harmonic 0-1");
+        }
+        if !(0.0..=0.1).contains(&self.sway_m) || !(0.0..=0.3).contains(&self.surge) {
+            return bad("sway_m", "sway 0-0.1 m, surge 0-0.3");
+        }
+        if !(0.0..=1.0).contains(&self.lateral_sd_m) || !(0.5..=100.0).contains(&self.lateral_tau_s)
+        {
+            return bad("lateral_sd_m", "lateral sd 0-1 m, tau 0.5-100 s");
+        }
+        for (k, v) in [
+            ("heading_offset_sd_deg", self.heading_offset_sd_deg),
+            ("heading_drift_sd_deg", self.heading_drift_sd_deg),
+            ("pitch_wobble_deg", self.pitch_wobble_deg),
+            ("roll_wobble_deg", self.roll_wobble_deg),
+            ("yaw_wobble_deg", self.yaw_wobble_deg),
+        ] {
+            if !(0.0..=30.0).contains(&v) {
+                return bad(k, "must be 0-30°");
+            }
+        }
+        if !(0.5..=100.0).contains(&self.heading_drift_tau_s) {
+            return bad("heading_drift_tau_s", "must be 0.5-100 s");
+        }
+        if !(0.0..=10.0).contains(&self.regrips_per_min) {
+            return bad("regrips_per_min", "must be 0-10 per minute");
+        }
+        Ok(())
+    }
+}
+
+/// The true motion of the phone at the output rate (50 Hz).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WalkTruth {
+    /// Phone position (world ENU), metres.
+    pub pos_m: Vec<Vector3<f64>>,
+    /// Attitude, world from device.
+    pub world_from_device: Vec<UnitQuaternion<f64>>,
+    /// Specific force in the device frame, m/s².
+    pub specific_force_ms2: Vec<Vector3<f64>>,
+    /// Body rates in the device frame, rad/s.
+    pub body_rate_rads: Vec<Vector3<f64>>,
+    /// Cruise speed of the walker, m/s.
+    pub cruise_speed_ms: f64,
+    /// Cadence, Hz.
+    pub cadence_hz: f64,
+}
+
+/// A piece of the walked centre line.
+#[derive(Debug, Clone, Copy)]
+enum Piece {
+    Line {
+        a: Vector2<f64>,
+        dir: Vector2<f64>,
+        len: f64,
+    },
+    Arc {
+        c: Vector2<f64>,
+        r: f64,
+        a0: f64,
+        sweep: f64,
+    },
+}
+
+impl Piece {
+    fn len(&self) -> f64 {
+        match *self {
+            Piece::Line { len, .. } => len,
+            Piece::Arc { r, sweep, .. } => r * sweep.abs(),
+        }
+    }
+    /// Point, unit tangent and radius of curvature (infinite on lines) at `u` metres in.
+    fn at(&self, u: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
+        match *self {
+            Piece::Line { a, dir, .. } => (a + dir * u, dir, f64::INFINITY),
+            Piece::Arc { c, r, a0, sweep } => {
+                let sg = sweep.signum();
+                let th = a0 + sg * u / r;
+                let (s, co) = th.sin_cos();
+                (c + Vector2::new(co, s) * r, Vector2::new(-s, co) * sg, r)
+            }
+        }
+    }
+}
+
+/// The walked centre line: lines joined by corner fillets.
+#[derive(Debug, Clone)]
+struct CentreLine {
+    pieces: Vec<Piece>,
+    start: Vec<f64>,
+    total: f64,
+}
+
+impl CentreLine {
+    fn from_polyline(pts: &[Vector2<f64>], radius: f64) -> CentreLine {
+        let mut pieces = Vec::new();
+        let mut cur = pts[0];
+        for i in 1..pts.len() {
+            let p = pts[i];
+            let d_in = (p - pts[i - 1]).normalize();
+            let mut end = p;
+            let mut arc = None;
+            if let Some(next) = pts.get(i + 1) {
+                let d_out = (next - p).normalize();
+                let cross = d_in.x * d_out.y - d_in.y * d_out.x;
+                let alpha = cross.atan2(d_in.dot(&d_out));
+                if alpha.abs() > 1e-3 {
+                    let half_tan = (alpha.abs() / 2.0).tan();
+                    let l_in = (p - cur).norm();
+                    let l_out = (next - p).norm();
+                    let r = radius.min(0.45 * l_in.min(l_out) / half_tan);
+                    let t = r * half_tan;
+                    let a = p - d_in * t;
+                    let n_in = Vector2::new(-d_in.y, d_in.x) * alpha.signum();
+                    let c = a + n_in * r;
+                    let ca = a - c;
+                    arc = Some((
+                        Piece::Arc {
+                            c,
+                            r,
+                            a0: ca.y.atan2(ca.x),
+                            sweep: alpha,
+                        },
+                        p + d_out * t,
+                    ));
+                    end = a;
+                }
+            }
+            let len = (end - cur).norm();
+            if len > 1e-9 {
+                pieces.push(Piece::Line {
+                    a: cur,
+                    dir: (end - cur) / len,
+                    len,
+                });
+            }
+            match arc {
+                Some((piece, b)) => {
+                    pieces.push(piece);
+                    cur = b;
+                }
+                None => cur = end,
+            }
+        }
+        let mut start = Vec::with_capacity(pieces.len());
+        let mut total = 0.0;
+        for p in &pieces {
+            start.push(total);
+            total += p.len();
+        }
+        CentreLine {
+            pieces,
+            start,
+            total,
+        }
+    }
+
+    /// Point, tangent, radius of curvature at arc length `s` (clamped); `cursor` speeds up
+    /// monotone queries.
+    fn at(&self, s: f64, cursor: &mut usize) -> (Vector2<f64>, Vector2<f64>, f64) {
+        let s = s.clamp(0.0, self.total);
+        while *cursor + 1 < self.pieces.len() && self.start[*cursor + 1] <= s {
+            *cursor += 1;
+        }
+        while *cursor > 0 && self.start[*cursor] > s {
+            *cursor -= 1;
+        }
+        self.pieces[*cursor].at(s - self.start[*cursor])
+    }
+}
+
+fn gauss(rng: &mut SimRng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+fn uniform(rng: &mut SimRng, a: f64, b: f64) -> f64 {
+    a + (b - a) * rng.random::<f64>()
+}
+
+/// Minimum-jerk ramp from 0 (x <= 0) to 1 (x >= 1).
+fn ramp(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+}
+
+/// Random route on the graph without immediate backtracking, at least `min_len` metres long.
+fn route(b: &Building, min_len: f64, rng: &mut SimRng) -> Result<Vec<Vector2<f64>>> {
+    let starts: Vec<usize> = (0..b.nodes.len())
+        .filter(|&n| !b.neighbours(n).is_empty())
+        .collect();
+    if starts.is_empty() {
+        return Err(Error::data("", "building has no corridors"));
+    }
+    let mut prev = usize::MAX;
+    let mut cur = starts[rng.random_range(0..starts.len())];
+    let pt = |n: usize| Vector2::new(b.nodes[n][0], b.nodes[n][1]);
+    let mut pts = vec![pt(cur)];
+    let mut len = 0.0;
+    while len < min_len {
+        let nb = b.neighbours(cur);
+        let choices: Vec<usize> = nb.iter().copied().filter(|&n| n != prev).collect();
+        let next = if choices.is_empty() {
+            prev
+        } else {
+            choices[rng.random_range(0..choices.len())]
+        };
+        len += (pt(next) - pt(cur)).norm();
+        pts.push(pt(next));
+        prev = cur;
+        cur = next;
+    }
+    Ok(pts)
+}
+
+/// A smooth stationary random process with standard deviation `sd` and an OU-like
+/// (Lorentzian) spectrum of time constant `tau`, truncated at 3/τ rad/s: a sum of random
+/// sinusoids, differentiable everywhere.
+struct SmoothNoise {
+    terms: Vec<(f64, f64)>,
+    amp: f64,
+}
+
+impl SmoothNoise {
+    const TERMS: usize = 12;
+
+    fn new(sd: f64, tau: f64, rng: &mut SimRng) -> SmoothNoise {
+        let terms = (0..Self::TERMS)
+            .map(|_| {
+                // Cauchy-distributed angular frequency (OU spectrum), truncated.
+                let lim = (3.0f64).atan();
+                let w = (lim * rng.random::<f64>()).tan() / tau;
+                (w, std::f64::consts::TAU * rng.random::<f64>())
+            })
+            .collect();
+        SmoothNoise {
+            terms,
+            amp: sd * (2.0 / Self::TERMS as f64).sqrt(),
+        }
+    }
+
+    fn at(&self, t: f64) -> f64 {
+        self.amp
+            * self
+                .terms
+                .iter()
+                .map(|(w, ph)| (w * t + ph).cos())
+                .sum::<f64>()
+    }
+}
+
+/// A re-grip: a tilt pulse on a random device axis.
+struct Regrip {
+    t0: f64,
+    rise: f64,
+    hold: f64,
+    fall: f64,
+    pitch: f64,
+    roll: f64,
+}
+
+impl Regrip {
+    fn at(&self, t: f64) -> f64 {
+        let up = ramp((t - self.t0) / self.rise);
+        let down = ramp((t - self.t0 - self.rise - self.hold) / self.fall);
+        up - down
+    }
+}
+
+/// Simulates one walk of `n_out` samples at 50 Hz in `building`.
+pub fn simulate(
+    building: &Building,
+    p: &WalkParams,
+    n_out: usize,
+    rng: &mut SimRng,
+) -> Result<WalkTruth> {
+    const H: f64 = 0.01; // internal step, 100 Hz
+    let deg = std::f64::consts::PI / 180.0;
+    let tau = std::f64::consts::TAU;
+    let v_cruise = (p.speed_mean_ms + p.speed_sd_ms * gauss(rng))
+        .clamp(p.speed_range_ms[0], p.speed_range_ms[1]);
+    let f = (p.cadence_mean_hz + p.cadence_sd_hz * gauss(rng))
+        .clamp(p.cadence_mean_hz - 0.3, p.cadence_mean_hz + 0.3);
+    let n_int = 2 * n_out + 2;
+    let duration = n_int as f64 * H;
+    let line = CentreLine::from_polyline(
+        &route(building, duration * v_cruise * 1.2 + 20.0, rng)?,
+        p.corner_radius_m,
+    );
+
+    // Speed profile over arc length: turn law, then acceleration-limited, then smoothed.
+    let ds = 0.05;
+    let ns = (line.total / ds).ceil() as usize + 1;
+    let mut cursor = 0;
+    let mut vmax: Vec<f64> = (0..ns)
+        .map(|i| {
+            let (_, _, r) = line.at(i as f64 * ds, &mut cursor);
+            if r.is_finite() {
+                v_cruise.min(p.turn_k * r.cbrt())
+            } else {
+                v_cruise
+            }
+        })
+        .collect();
+    let a2 = 2.0 * p.accel_limit_ms2 * ds;
+    for i in 1..ns {
+        vmax[i] = vmax[i].min((vmax[i - 1] * vmax[i - 1] + a2).sqrt());
+    }
+    for i in (0..ns - 1).rev() {
+        vmax[i] = vmax[i].min((vmax[i + 1] * vmax[i + 1] + a2).sqrt());
+    }
+    let w = 10; // ±0.5 m moving average
+    let mut prefix = vec![0.0; ns + 1];
+    for i in 0..ns {
+        prefix[i + 1] = prefix[i] + vmax[i];
+    }
+    let vprof: Vec<f64> = (0..ns)
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(w), (i + w + 1).min(ns));
+            (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+        })
+        .collect();
+    let v_at = |s: f64| {
+        let x = (s / ds).clamp(0.0, (ns - 1) as f64);
+        let i = (x.floor() as usize).min(ns.saturating_sub(2));
+        let u = x - i as f64;
+        if ns < 2 {
+            vprof[0]
+        } else {
+            vprof[i] * (1.0 - u) + vprof[i + 1] * u
+        }
+    };
+
+    // Per-walk constants.
+    let w_min = building.min_width_m();
+    let d_max = (0.5 * w_min - 0.3 * p.corner_radius_m - 0.2 - p.sway_m).max(0.0);
+    let z_hand =
+        p.z_hand_m + (p.z_hand_sd_m * gauss(rng)).clamp(-2.0 * p.z_hand_sd_m, 2.0 * p.z_hand_sd_m);
+    let a_z = (p.bounce_ms2 * uniform(rng, 0.8, 1.2)) / (tau * f).powi(2);
+    let (ph_l, ph_2, ph_f, ph_p, ph_r, ph_y) = (
+        tau * rng.random::<f64>(),
+        tau * rng.random::<f64>(),
+        tau * rng.random::<f64>(),
+        tau * rng.random::<f64>(),
+        tau * rng.random::<f64>(),
+        tau * rng.random::<f64>(),
+    );
+    let lat0 = p.lateral_sd_m * gauss(rng);
+    let (pitch0, roll0) = match p.pose {
+        Pose::SurveyFlat => (
+            (3.7 + 1.5 * gauss(rng)) * deg,
+            (-3.3 + 1.5 * gauss(rng)) * deg,
+        ),
+        Pose::Reading => (
+            (30.0 + 10.0 * gauss(rng)).clamp(10.0, 50.0) * deg,
+            3.0 * gauss(rng) * deg,
+        ),
+    };
+    let yaw0 = p.heading_offset_sd_deg * deg * gauss(rng);
+    let amp =
+        |rms: f64, rng: &mut SimRng| rms * deg * std::f64::consts::SQRT_2 * uniform(rng, 0.7, 1.3);
+    let (a_p, a_r, a_y) = (
+        amp(p.pitch_wobble_deg, rng),
+        amp(p.roll_wobble_deg, rng),
+        amp(p.yaw_wobble_deg, rng),
+    );
+    // Re-grips: each pulse is two tilt changes (away and back), so pulses come at half the rate.
+    let mut regrips = Vec::new();
+    let rate = p.regrips_per_min / 60.0 / 2.0;
+    if rate > 0.0 {
+        let mut t = p.stand_s + p.start_ramp_s;
+        loop {
+            t += -(1.0 - rng.random::<f64>()).ln() / rate;
+            if t >= duration {
+                break;
+            }
+            let mag = uniform(rng, 10.0, 16.0) * deg;
+            let beta = tau * rng.random::<f64>();
+            let g = Regrip {
+                t0: t,
+                rise: uniform(rng, 0.5, 1.0),
+                hold: uniform(rng, 1.0, 3.0),
+                fall: uniform(rng, 0.5, 1.0),
+                pitch: mag * beta.cos(),
+                roll: mag * beta.sin(),
+            };
+            t += g.rise + g.hold + g.fall;
+            regrips.push(g);
+        }
+    }
+
+    // 100 Hz trajectory: positions and attitudes by formula. The lateral offset and the
+    // heading drift are smooth OU-like processes (sums of random sinusoids), so that their
+    // derivatives stay physical.
+    let lateral_drift = SmoothNoise::new(p.lateral_sd_m, p.lateral_tau_s, rng);
+    let heading_drift = SmoothNoise::new(p.heading_drift_sd_deg * deg, p.heading_drift_tau_s, rng);
+    let mut s = 0.0;
+    cursor = 0;
+    let (_, t0, _) = line.at(0.0, &mut cursor);
+    let mut psi = t0.y.atan2(t0.x);
+    let mut psi_path_prev = psi;
+    let mut psi_path_unwrapped = psi;
+    let mut pos = Vec::with_capacity(n_int);
+    let mut att = Vec::with_capacity(n_int);
+    for k in 0..n_int {
+        let t = (k as f64 - 1.0) * H;
+        let env = ramp((t - p.stand_s) / p.start_ramp_s);
+        let (c, tan, _) = line.at(s, &mut cursor);
+        let nrm = Vector2::new(-tan.y, tan.x);
+        let lat_ou = lateral_drift.at(t) - lateral_drift.at(0.0);
+        let d_soft = if d_max > 0.0 {
+            d_max * ((lat0 + env * lat_ou) / d_max).tanh()
+        } else {
+            0.0
+        };
+        let lateral = d_soft + env * p.sway_m * (std::f64::consts::PI * f * t + ph_l).sin();
+        let xy = c + nrm * lateral;
+        let z = z_hand
+            + env * a_z * ((tau * f * t).sin() + p.bounce_h2 * (2.0 * tau * f * t + ph_2).sin());
+        pos.push(Vector3::new(xy.x, xy.y, z));
+        // Heading: path tangent, lagged by 0.25 s so the yaw rate is continuous.
+        let psi_path = tan.y.atan2(tan.x);
+        let mut dpsi = psi_path - psi_path_prev;
+        dpsi = (dpsi + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI;
+        psi_path_unwrapped += dpsi;
+        psi_path_prev = psi_path;
+        psi += (psi_path_unwrapped - psi) * (H / 0.25);
+        let (mut rg_p, mut rg_r) = (0.0, 0.0);
+        for g in &regrips {
+            if t >= g.t0 && t <= g.t0 + g.rise + g.hold + g.fall {
+                let u = g.at(t);
+                rg_p += g.pitch * u;
+                rg_r += g.roll * u;
+            }
+        }
+        let yaw = psi - std::f64::consts::FRAC_PI_2
+            + yaw0
+            + heading_drift.at(t)
+            + env * a_y * (std::f64::consts::PI * f * t + ph_y).sin();
+        let pitch = pitch0 + rg_p + env * a_p * (tau * f * t + ph_p).sin();
+        let roll = roll0 + rg_r + env * a_r * (std::f64::consts::PI * f * t + ph_r).sin();
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), pitch)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), roll);
+        att.push(q);
+        // Advance.
+        let v = env * v_at(s) * (1.0 + env * p.surge * (tau * f * t + ph_f).sin());
+        s += v * H;
+    }
+
+    // Inertial signals at 100 Hz (interior samples), then pairs averaged to 50 Hz.
+    let g_w = Vector3::new(0.0, 0.0, -GRAVITY_MS2);
+    let mut out = WalkTruth {
+        pos_m: Vec::with_capacity(n_out),
+        world_from_device: Vec::with_capacity(n_out),
+        specific_force_ms2: Vec::with_capacity(n_out),
+        body_rate_rads: Vec::with_capacity(n_out),
+        cruise_speed_ms: v_cruise,
+        cadence_hz: f,
+    };
+    let inertial = |k: usize| {
+        let a_w = (pos[k + 1] - pos[k] * 2.0 + pos[k - 1]) / (H * H);
+        let f_b = att[k].inverse_transform_vector(&(a_w - g_w));
+        let dq = att[k - 1].inverse() * att[k + 1];
+        let w_b = dq.scaled_axis() / (2.0 * H);
+        (f_b, w_b)
+    };
+    for j in 0..n_out {
+        let (ka, kb) = (2 * j + 1, 2 * j + 2);
+        let (fa, wa) = inertial(ka);
+        let (fb, wb) = inertial(kb);
+        out.pos_m.push((pos[ka] + pos[kb]) * 0.5);
+        out.world_from_device.push(att[ka].nlerp(&att[kb], 0.5));
+        out.specific_force_ms2.push((fa + fb) * 0.5);
+        out.body_rate_rads.push((wa + wb) * 0.5);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::building::BuildingParams;
+    use rand::SeedableRng;
+
+    fn walk(n: usize, seed: u64) -> (Building, WalkTruth) {
+        let b = Building::generate(
+            "t",
+            &BuildingParams::default(),
+            &mut SimRng::seed_from_u64(5),
+        )
+        .unwrap();
+        let w = simulate(
+            &b,
+            &WalkParams::default(),
+            n,
+            &mut SimRng::seed_from_u64(seed),
+        )
+        .unwrap();
+        (b, w)
+    }
+
+    #[test]
+    fn centre_line_fillets_a_right_angle_with_the_radius() {
+        let pts = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(10.0, 0.0),
+            Vector2::new(10.0, 10.0),
+        ];
+        let l = CentreLine::from_polyline(&pts, 1.0);
+        assert_eq!(l.pieces.len(), 3);
+        let expected = 9.0 + 9.0 + std::f64::consts::FRAC_PI_2;
+        assert!((l.total - expected).abs() < 1e-9, "{}", l.total);
+        let mut c = 0;
+        let (end, tan, _) = l.at(l.total, &mut c);
+        assert!(
+            (end - Vector2::new(10.0, 10.0)).norm() < 1e-9
+                && (tan - Vector2::new(0.0, 1.0)).norm() < 1e-9
+        );
+    }
+
+    #[test]
+    fn walker_stays_inside_the_corridors() {
+        let (b, w) = walk(4000, 9);
+        for p in &w.pos_m {
+            assert!(
+                b.contains([p.x, p.y]),
+                "{p:?} outside corridors (wall distance {})",
+                b.wall_distance([p.x, p.y])
+            );
+        }
+        assert!(w.pos_m.iter().all(|p| (0.95..1.35).contains(&p.z)));
+    }
+
+    #[test]
+    fn standing_walker_feels_only_gravity() {
+        let (_, w) = walk(100, 2);
+        for k in 2..40 {
+            let f = w.specific_force_ms2[k];
+            let up = w.world_from_device[k].inverse_transform_vector(&Vector3::new(
+                0.0,
+                0.0,
+                GRAVITY_MS2,
+            ));
+            assert!((f - up).norm() < 1e-6, "sample {k}: {f:?} vs {up:?}");
+        }
+    }
+
+    #[test]
+    fn gyro_integrates_to_the_attitude() {
+        let (_, w) = walk(3000, 4);
+        let mut q = w.world_from_device[0];
+        let mut worst: f64 = 0.0;
+        for k in 1..w.pos_m.len() {
+            let om = (w.body_rate_rads[k - 1] + w.body_rate_rads[k]) * 0.5;
+            q *= UnitQuaternion::from_scaled_axis(om * 0.02);
+            worst = worst.max(q.angle_to(&w.world_from_device[k]));
+        }
+        assert!(
+            worst < 2.0_f64.to_radians(),
+            "drift {} deg",
+            worst.to_degrees()
+        );
+    }
+
+    #[test]
+    fn walk_speed_and_cadence_are_pedestrian() {
+        let (_, w) = walk(4500, 6);
+        let dist: f64 = w
+            .pos_m
+            .windows(2)
+            .map(|p| (p[1].xy() - p[0].xy()).norm())
+            .sum();
+        let speed = dist / (4500.0 * 0.02);
+        assert!((0.6..1.7).contains(&speed), "speed {speed}");
+        assert!((1.5..2.2).contains(&w.cadence_hz));
+    }
+}

@@ -1,0 +1,330 @@
+//! Throughput / latency benchmark of the MagNet network, with the same measurement
+//! definitions as the PyTorch peer bench (`shared/tools/peer-bench`): each figure is
+//! the median of per-call wall times over `seconds`, after `warmup` seconds (and at
+//! least 3 calls).
+//!
+//! - `infer_b1_ms`: median ms of one forward call, batch 1, no-autodiff model (`valid()`).
+//! - `infer_b256_samples_per_s`: 256 / median seconds of one forward call, batch 256.
+//! - `train_b64_samples_per_s`: 64 / median seconds of one step = forward, L1 loss on
+//!   (x, y), backward, Adam step (lr 1e-3), batch 64.
+//!
+//! The network is a self-contained 7-layer MagNet built from [`SameConv1d`] (conv +
+//! ReLU ×7, mean over time, Dense 64 + ReLU, Dense 2), so the conv implementations can
+//! be compared independently of the training code.
+
+use std::time::Instant;
+
+use burn::nn::{Linear, LinearConfig};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::Serialize;
+
+use crate::conv::{ConvImpl, SameConv1d, SameConv1dConfig};
+
+/// Layer shapes of a MagNet variant.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct MagNetArch {
+    /// Short name ("s", "xl" or "custom").
+    pub name: String,
+    /// Filters per conv layer.
+    pub filters: Vec<usize>,
+    /// Kernel size per conv layer.
+    pub kernels: Vec<usize>,
+    /// Dilation per conv layer.
+    pub dilations: Vec<usize>,
+}
+
+impl MagNetArch {
+    /// The paper's presets: "s" (MagNetS) and "xl" (MagNetXL).
+    pub fn preset(name: &str) -> Option<Self> {
+        let filters = match name {
+            "s" => vec![32, 32, 64, 64, 64, 64, 128],
+            "xl" => vec![32, 32, 64, 64, 96, 128, 256],
+            _ => return None,
+        };
+        Some(Self {
+            name: name.to_string(),
+            filters,
+            kernels: vec![5, 7, 9, 11, 13, 16, 20],
+            dilations: vec![1, 2, 4, 8, 16, 32, 64],
+        })
+    }
+}
+
+/// One benchmark result; serialises with the peer bench's JSON keys.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// Implementation name, "burn-flex".
+    #[serde(rename = "impl")]
+    pub implementation: String,
+    /// Conv implementation used.
+    pub conv: ConvImpl,
+    /// Model name ("s", "xl", ...).
+    pub model: String,
+    /// Input channels.
+    pub channels: usize,
+    /// Window length (samples).
+    pub window: usize,
+    /// Threads (RAYON_NUM_THREADS, else the available parallelism).
+    pub threads: usize,
+    /// Trainable parameters.
+    pub params: usize,
+    /// Median latency of one batch-1 forward call, ms.
+    pub infer_b1_ms: f64,
+    /// Windows per second of batch-256 forward calls.
+    pub infer_b256_samples_per_s: f64,
+    /// Windows per second of batch-64 training steps.
+    pub train_b64_samples_per_s: f64,
+}
+
+/// The benchmark network: 7 × (SameConv1d + ReLU), mean over time, Dense 64 + ReLU, Dense 2.
+#[derive(Module, Debug)]
+pub struct BenchMagNet {
+    convs: Vec<SameConv1d>,
+    dense: Linear,
+    head: Linear,
+}
+
+impl BenchMagNet {
+    /// Builds the network for `arch` with `channels` inputs.
+    pub fn new(arch: &MagNetArch, channels: usize, imp: ConvImpl, device: &Device) -> Self {
+        let mut cin = channels;
+        let mut convs = Vec::new();
+        for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
+            convs.push(
+                SameConv1dConfig::new(cin, f, k, d)
+                    .with_imp(imp)
+                    .init(device),
+            );
+            cin = f;
+        }
+        Self {
+            convs,
+            dense: LinearConfig::new(cin, 64).init(device),
+            head: LinearConfig::new(64, 2).init(device),
+        }
+    }
+
+    /// `[batch, channels, time]` -> `[batch, 2]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        let mut h = x;
+        for conv in &self.convs {
+            h = relu(conv.forward(h));
+        }
+        let h: Tensor<2> = h.mean_dim(2).squeeze_dim(2);
+        self.head.forward(relu(self.dense.forward(h)))
+    }
+}
+
+/// Median of per-call wall times (seconds) of `f`, over `seconds` after `warmup`
+/// seconds (at least 3 warm-up calls and 3 timed calls).
+pub fn median_call_seconds(seconds: f64, warmup: f64, mut f: impl FnMut()) -> f64 {
+    let start = Instant::now();
+    let mut n = 0;
+    while n < 3 || start.elapsed().as_secs_f64() < warmup {
+        f();
+        n += 1;
+    }
+    let start = Instant::now();
+    let mut times = Vec::new();
+    while times.len() < 3 || start.elapsed().as_secs_f64() < seconds {
+        let t = Instant::now();
+        f();
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+fn random_tensor<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+fn threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Benchmarks MagNet `arch` (see the module doc for the definitions).
+pub fn bench_magnet(
+    arch: &MagNetArch,
+    channels: usize,
+    window: usize,
+    imp: ConvImpl,
+    seconds: f64,
+    warmup: f64,
+) -> BenchReport {
+    let device = Device::flex().autodiff();
+    device.seed(0);
+    let mut rng = Pcg64Mcg::seed_from_u64(0);
+    let mut model = BenchMagNet::new(arch, channels, imp, &device);
+    let params = model.num_params();
+
+    let infer = model.valid();
+    let x1 = random_tensor([1, channels, window], &mut rng, &device).inner();
+    let b1 = median_call_seconds(seconds, warmup, || {
+        let _ = infer.forward(x1.clone()).into_data();
+    });
+    let x256 = random_tensor([256, channels, window], &mut rng, &device).inner();
+    let b256 = median_call_seconds(seconds, warmup, || {
+        let _ = infer.forward(x256.clone()).into_data();
+    });
+
+    let x64 = random_tensor([64, channels, window], &mut rng, &device);
+    let y64 = random_tensor([64, 2], &mut rng, &device);
+    let mut optim = AdamConfig::new().init();
+    let mut slot = Some(model);
+    let step = median_call_seconds(seconds, warmup, || {
+        if let Some(m) = slot.take() {
+            let pred = m.forward(x64.clone());
+            let loss = (pred - y64.clone()).abs().mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &m);
+            slot = Some(optim.step(1e-3, m, grads));
+        }
+    });
+    if let Some(m) = slot {
+        model = m;
+    }
+    let _ = model;
+
+    BenchReport {
+        implementation: "burn-flex".to_string(),
+        conv: imp,
+        model: arch.name.clone(),
+        channels,
+        window,
+        threads: threads(),
+        params,
+        infer_b1_ms: b1 * 1e3,
+        infer_b256_samples_per_s: 256.0 / b256,
+        train_b64_samples_per_s: 64.0 / step,
+    }
+}
+
+/// CPU time (seconds) used so far by all threads of this process (Linux
+/// `/proc/self/task/*/schedstat`; 0 elsewhere). Less sensitive to other load than wall time.
+pub fn process_cpu_seconds() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0.0;
+    };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
+            ns += s.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        }
+    }
+    ns as f64 * 1e-9
+}
+
+/// Mean process CPU seconds per call of `f` over about `seconds` of wall time (after
+/// 2 warm-up calls).
+#[doc(hidden)]
+pub fn mean_call_cpu_seconds(seconds: f64, mut f: impl FnMut()) -> f64 {
+    f();
+    f();
+    let start = Instant::now();
+    let c0 = process_cpu_seconds();
+    let mut n = 0;
+    while n < 3 || start.elapsed().as_secs_f64() < seconds {
+        f();
+        n += 1;
+    }
+    (process_cpu_seconds() - c0) / n as f64
+}
+
+/// Per-layer CPU time (seconds per call): (forward without autodiff, forward + backward
+/// with autodiff) of one conv layer at `batch`, for `f(conv, x)`.
+#[doc(hidden)]
+pub fn bench_layer(
+    conv: &SameConv1d,
+    batch: usize,
+    window: usize,
+    seconds: f64,
+    f: impl Fn(&SameConv1d, Tensor<3>) -> Tensor<3>,
+) -> (f64, f64) {
+    let device = Device::flex().autodiff();
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let [_, cin, _] = conv.weight.dims();
+    let x = random_tensor([batch, cin, window], &mut rng, &device);
+    let valid = conv.valid();
+    let xi = x.clone().inner();
+    let fwd = mean_call_cpu_seconds(seconds, || {
+        let _ = f(&valid, xi.clone()).into_data();
+    });
+    let x = x.require_grad();
+    let train = mean_call_cpu_seconds(seconds, || {
+        let y = f(conv, x.clone());
+        let g = y.sum().backward();
+        let _ = conv.weight.grad(&g);
+    });
+    (fwd, train)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_network_has_pytorch_parameter_counts() {
+        let device = Device::flex();
+        let s = MagNetArch::preset("s").expect("preset");
+        let xl = MagNetArch::preset("xl").expect("preset");
+        assert_eq!(BenchMagNet::new(&s, 2, ConvImpl::Burn, &device).num_params(), 362_434);
+        assert_eq!(BenchMagNet::new(&xl, 2, ConvImpl::Burn, &device).num_params(), 1_020_066);
+    }
+
+    #[test]
+    fn bench_gives_positive_figures() {
+        let s = MagNetArch::preset("s").expect("preset");
+        let r = bench_magnet(&s, 2, 50, ConvImpl::Sparse, 0.0, 0.0);
+        assert!(r.infer_b1_ms > 0.0 && r.infer_b256_samples_per_s > 0.0);
+        assert!(r.train_b64_samples_per_s > 0.0);
+    }
+
+    fn layer_table(arch: &MagNetArch, channels: usize, batch: usize) {
+        use crate::conv::SparseStrategy;
+        let device = Device::flex().autodiff();
+        let mut cin = channels;
+        for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
+            let conv = SameConv1dConfig::new(cin, f, k, d).init(&device);
+            let mut line = format!("{} cin {cin:3} cout {f:3} k {k:2} d {d:2}:", arch.name);
+            let burn = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward(x));
+            line += &format!(" burn {:7.2} {:7.2}", burn.0 * 1e3, burn.1 * 1e3);
+            for s in [SparseStrategy::Im2col, SparseStrategy::OutShift] {
+                let t = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward_strategy(x, s));
+                line += &format!(" | {s:?} {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
+            }
+            println!("{line}  (CPU ms fwd, fwd+bwd)");
+            cin = f;
+        }
+    }
+
+    #[test]
+    #[ignore = "measurement, prints a table"]
+    fn print_layer_timings() {
+        let batch: usize = std::env::var("BENCH_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(64);
+        for name in ["s", "xl"] {
+            layer_table(&MagNetArch::preset(name).expect("preset"), 2, batch);
+        }
+    }
+
+    #[test]
+    #[ignore = "measurement, prints JSON lines"]
+    fn print_network_benchmarks() {
+        let secs: f64 = std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+        for name in ["s", "xl"] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+                let r = bench_magnet(&MagNetArch::preset(name).expect("preset"), 2, 200, imp, secs, 1.0);
+                println!("{}", serde_json::to_string(&r).expect("json"));
+            }
+        }
+    }
+}

@@ -1,0 +1,405 @@
+//! PyTorch-style `padding='same'` dilated 1D convolution, in two interchangeable
+//! implementations sharing the same parameters.
+//!
+//! - [`ConvImpl::Burn`]: burn's `conv1d` with explicit (left, right) padding.
+//! - [`ConvImpl::Sparse`]: an im2col restricted to the taps that can reach a real
+//!   sample (|offset| < W), followed by one matmul; taps reading only zero padding
+//!   are skipped. Differentiable through burn's autodiff (composed tensor ops).
+//!
+//! Padding follows PyTorch: total = d·(k−1), left = total / 2 (floor), right = the
+//! rest; y[t] = Σ_j w[j]·x[t + j·d − left], zero outside 0..W.
+
+use burn::module::Param;
+use burn::nn::Initializer;
+use burn::prelude::*;
+use burn::tensor::module::conv1d;
+use burn::tensor::ops::{ConvOptions, PadMode};
+use serde::{Deserialize, Serialize};
+
+/// Which implementation [`SameConv1d::forward`] uses; both give the same result.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConvImpl {
+    /// burn's `conv1d` over the padded input (computes every tap).
+    #[default]
+    Burn,
+    /// im2col over the useful taps only, then one matmul.
+    Sparse,
+}
+
+/// Configuration of a [`SameConv1d`].
+#[derive(Config, Debug)]
+pub struct SameConv1dConfig {
+    /// Input channels.
+    pub in_channels: usize,
+    /// Output channels (filters).
+    pub out_channels: usize,
+    /// Kernel size k.
+    pub kernel: usize,
+    /// Dilation d.
+    pub dilation: usize,
+    /// Implementation used by `forward`.
+    #[config(default = "ConvImpl::Burn")]
+    pub imp: ConvImpl,
+}
+
+impl SameConv1dConfig {
+    /// Builds the layer with PyTorch's default initialisation (weight and bias
+    /// uniform in ±1/√(in·k)).
+    pub fn init(&self, device: &Device) -> SameConv1d {
+        let fan_in = self.in_channels * self.kernel;
+        let fan_out = self.out_channels * self.kernel;
+        let init = Initializer::KaimingUniform {
+            gain: 1.0 / 3.0f64.sqrt(),
+            fan_out_only: false,
+        };
+        let weight = init.init_with(
+            [self.out_channels, self.in_channels, self.kernel],
+            Some(fan_in),
+            Some(fan_out),
+            device,
+        );
+        let bias = init.init_with([self.out_channels], Some(fan_in), None, device);
+        SameConv1d {
+            weight,
+            bias,
+            kernel: self.kernel,
+            dilation: self.dilation,
+            imp: self.imp,
+        }
+    }
+}
+
+/// Dilated 1D convolution with PyTorch `padding='same'` (output length = input length).
+#[derive(Module, Debug)]
+pub struct SameConv1d {
+    /// Weight `[out_channels, in_channels, kernel]` (PyTorch's layout).
+    pub weight: Param<Tensor<3>>,
+    /// Bias `[out_channels]`.
+    pub bias: Param<Tensor<1>>,
+    /// Kernel size k.
+    pub kernel: usize,
+    /// Dilation d.
+    pub dilation: usize,
+    /// Implementation used by `forward` (not part of the record).
+    #[module(skip)]
+    pub imp: ConvImpl,
+}
+
+/// PyTorch 'same' padding (left, right) for kernel `k`, dilation `d`.
+pub fn same_padding(kernel: usize, dilation: usize) -> (usize, usize) {
+    let total = dilation * kernel.saturating_sub(1);
+    let left = total / 2;
+    (left, total - left)
+}
+
+/// The contiguous range of taps `j` whose offset `j·d − left` lies in (−W, W),
+/// i.e. that read at least one real sample of a length-`w` input.
+pub fn useful_taps(kernel: usize, dilation: usize, w: usize) -> core::ops::Range<usize> {
+    let (left, _) = same_padding(kernel, dilation);
+    let offset = |j: usize| j as i64 * dilation as i64 - left as i64;
+    let w = w as i64;
+    let first = (0..kernel).find(|&j| offset(j) > -w);
+    match first {
+        Some(first) => {
+            let end = (first..kernel)
+                .find(|&j| offset(j) >= w)
+                .unwrap_or(kernel);
+            first..end
+        }
+        None => 0..0,
+    }
+}
+
+impl SameConv1d {
+    /// Returns a copy of the layer using implementation `imp` (same parameters).
+    pub fn with_imp(mut self, imp: ConvImpl) -> Self {
+        self.imp = imp;
+        self
+    }
+
+    /// Applies the convolution: `[batch, in, time]` -> `[batch, out, time]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        match self.imp {
+            ConvImpl::Burn => self.forward_burn(x),
+            ConvImpl::Sparse => self.forward_sparse(x),
+        }
+    }
+
+    fn forward_burn(&self, x: Tensor<3>) -> Tensor<3> {
+        let (left, right) = same_padding(self.kernel, self.dilation);
+        let options = ConvOptions::new_with_padding([1], [(left, right)], [self.dilation], 1);
+        conv1d(x, self.weight.val(), Some(self.bias.val()), options)
+    }
+
+    fn forward_sparse(&self, x: Tensor<3>) -> Tensor<3> {
+        self.forward_strategy(x, SparseStrategy::Im2col)
+    }
+
+    /// Sparse forward with an explicit strategy (for measurements).
+    #[doc(hidden)]
+    pub fn forward_strategy(&self, x: Tensor<3>, strategy: SparseStrategy) -> Tensor<3> {
+        let [batch, _, w] = x.dims();
+        let [cout, _, _] = self.weight.dims();
+        let taps = useful_taps(self.kernel, self.dilation, w);
+        let bias = self.bias.val().reshape([1, cout, 1]);
+        if taps.is_empty() {
+            return bias.expand([batch, cout, w]);
+        }
+        match strategy {
+            SparseStrategy::Im2col => self.im2col(x, taps) + bias,
+            SparseStrategy::OutShift => self.out_shift(x, taps) + bias,
+        }
+    }
+
+    fn offset(&self, j: usize) -> i64 {
+        let (left, _) = same_padding(self.kernel, self.dilation);
+        j as i64 * self.dilation as i64 - left as i64
+    }
+
+    /// Shifted copies of the input per useful tap, stacked on channels, one matmul.
+    fn im2col(&self, x: Tensor<3>, taps: core::ops::Range<usize>) -> Tensor<3> {
+        let [_, cin, w] = x.dims();
+        let [cout, _, _] = self.weight.dims();
+        // [batch, k_eff·cin, w], tap-major (row = tap·cin + channel).
+        let cols: Vec<Tensor<3>> = taps
+            .clone()
+            .map(|j| shift_time(x.clone(), self.offset(j), w))
+            .collect();
+        let cols = Tensor::cat(cols, 1);
+        let k_eff = taps.len();
+        // [cout, cin, k_eff] -> [cout, k_eff, cin] -> [1, cout, k_eff·cin]
+        let wsel = self
+            .weight
+            .val()
+            .slice([0..cout, 0..cin, taps])
+            .swap_dims(1, 2)
+            .reshape([1, cout, k_eff * cin]);
+        wsel.matmul(cols)
+    }
+
+    /// Per tap, a matmul over only the input samples that reach the output, shifted
+    /// into place by zero padding, and summed: no multiplication by padding.
+    fn out_shift(&self, x: Tensor<3>, taps: core::ops::Range<usize>) -> Tensor<3> {
+        let [b, cin, w] = x.dims();
+        let [cout, _, _] = self.weight.dims();
+        let weight = self.weight.val();
+        let mut acc: Option<Tensor<3>> = None;
+        for j in taps {
+            let o = self.offset(j);
+            let wj = weight.clone().slice([0..cout, 0..cin, j..j + 1]).reshape([1, cout, cin]);
+            let part = if o >= 0 {
+                let o = o as usize;
+                wj.matmul(x.clone().slice([0..b, 0..cin, o..w]))
+                    .pad([(0, o)], PadMode::Constant(0.0))
+            } else {
+                let o = (-o) as usize;
+                wj.matmul(x.clone().slice([0..b, 0..cin, 0..w - o]))
+                    .pad([(o, 0)], PadMode::Constant(0.0))
+            };
+            acc = Some(match acc {
+                Some(a) => a + part,
+                None => part,
+            });
+        }
+        acc.expect("at least one tap")
+    }
+}
+
+/// How the sparse convolution is computed (measurement knob).
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SparseStrategy {
+    /// im2col restricted to useful taps, one matmul.
+    Im2col,
+    /// per-tap matmul on the valid input range, shifted and summed.
+    OutShift,
+}
+
+/// y[.., t] = x[.., t + o] for 0 ≤ t + o < w, else 0 (requires |o| < w).
+fn shift_time(x: Tensor<3>, o: i64, w: usize) -> Tensor<3> {
+    let [b, c, _] = x.dims();
+    if o == 0 {
+        x
+    } else if o > 0 {
+        let o = o as usize;
+        x.slice([0..b, 0..c, o..w]).pad([(0, o)], PadMode::Constant(0.0))
+    } else {
+        let o = (-o) as usize;
+        x.slice([0..b, 0..c, 0..w - o])
+            .pad([(o, 0)], PadMode::Constant(0.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Tolerance;
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64Mcg;
+
+    fn random_tensor<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        Tensor::from_data(TensorData::new(v, shape), device)
+    }
+
+    fn layer(cin: usize, cout: usize, k: usize, d: usize, seed: u64, device: &Device) -> SameConv1d {
+        let weight = random_tensor([cout, cin, k], seed, device);
+        let bias = random_tensor([cout], seed + 1, device);
+        SameConv1d {
+            weight: Param::from_tensor(weight),
+            bias: Param::from_tensor(bias),
+            kernel: k,
+            dilation: d,
+            imp: ConvImpl::Burn,
+        }
+    }
+
+    fn check_padding(k: usize, d: usize, expected: [f32; 10], imp: ConvImpl) {
+        let device = Device::flex();
+        let w: Vec<f32> = (0..k).map(|i| i as f32).collect();
+        let conv = SameConv1d {
+            weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [1, 1, k]), &device)),
+            bias: Param::from_tensor(Tensor::zeros([1], &device)),
+            kernel: k,
+            dilation: d,
+            imp,
+        };
+        let x: Vec<f32> = (0..10).map(|i| i as f32).collect();
+        let x = Tensor::<3>::from_data(TensorData::new(x, [1, 1, 10]), &device);
+        let y = conv.forward(x);
+        y.into_data()
+            .assert_approx_eq::<f32>(&TensorData::new(expected.to_vec(), [1, 1, 10]), Tolerance::default());
+    }
+
+    const K4D2: [f32; 10] = [11., 16., 22., 28., 34., 40., 46., 22., 25., 8.];
+    const K4D1: [f32; 10] = [8., 14., 20., 26., 32., 38., 44., 50., 26., 9.];
+
+    #[test]
+    fn burn_matches_pytorch_padding_check() {
+        check_padding(4, 2, K4D2, ConvImpl::Burn);
+        check_padding(4, 1, K4D1, ConvImpl::Burn);
+    }
+
+    #[test]
+    fn sparse_matches_pytorch_padding_check() {
+        check_padding(4, 2, K4D2, ConvImpl::Sparse);
+        check_padding(4, 1, K4D1, ConvImpl::Sparse);
+    }
+
+    #[test]
+    fn useful_taps_of_last_magnet_layer_are_the_six_central_ones() {
+        assert_eq!(useful_taps(20, 64, 200), 7..13);
+        assert_eq!(useful_taps(16, 32, 200), 2..14);
+        assert_eq!(useful_taps(5, 1, 200), 0..5);
+    }
+
+    #[test]
+    fn config_serialises_imp_lowercase() {
+        let cfg = SameConv1dConfig::new(2, 4, 5, 1).with_imp(ConvImpl::Sparse);
+        let json = serde_json::to_string(&cfg).expect("serialise");
+        assert!(json.contains("\"sparse\""), "{json}");
+    }
+
+    fn max_abs(t: &TensorData) -> f32 {
+        t.as_slice::<f32>()
+            .expect("f32")
+            .iter()
+            .fold(0.0f32, |m, v| m.max(v.abs()))
+    }
+
+    fn assert_close(a: Tensor<3>, b: Tensor<3>, what: &str) {
+        assert_close_data(a.into_data(), b.into_data(), what);
+    }
+
+    fn assert_close_data(a: TensorData, b: TensorData, what: &str) {
+        assert_eq!(a.shape(), b.shape(), "{what}: shapes");
+        let scale = max_abs(&b).max(1.0);
+        let av = a.as_slice::<f32>().expect("f32");
+        let bv = b.as_slice::<f32>().expect("f32");
+        let err = av
+            .iter()
+            .zip(bv)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= 1e-5 * scale, "{what}: max abs diff {err} (scale {scale})");
+    }
+
+    type Outs = (Tensor<3>, Tensor<3>, Tensor<3>, Tensor<1>);
+
+    /// (output, input grad, weight grad, bias grad) of `f(conv, x)`.
+    fn run(
+        conv: &SameConv1d,
+        x: &Tensor<3>,
+        probe: &Tensor<3>,
+        f: impl Fn(&SameConv1d, Tensor<3>) -> Tensor<3>,
+    ) -> Outs {
+        let x = x.clone().require_grad();
+        let y = f(conv, x.clone());
+        let loss = (y.clone() * probe.clone()).sum();
+        let grads = loss.backward();
+        let gx = x.grad(&grads).expect("input grad");
+        let gw = conv.weight.grad(&grads).expect("weight grad");
+        let gb = conv.bias.grad(&grads).expect("bias grad");
+        (y, gx, gw, gb)
+    }
+
+    fn assert_outs_close(a: Outs, b: &Outs, what: &str) {
+        assert_close(a.0, b.0.clone(), &format!("{what}: output"));
+        assert_close(a.1, b.1.clone(), &format!("{what}: input grad"));
+        assert_close(a.2, b.2.clone(), &format!("{what}: weight grad"));
+        assert_close_data(a.3.into_data(), b.3.to_data(), &format!("{what}: bias grad"));
+    }
+
+    const S_FILTERS: [usize; 7] = [32, 32, 64, 64, 64, 64, 128];
+    const XL_FILTERS: [usize; 7] = [32, 32, 64, 64, 96, 128, 256];
+    const KERNELS: [usize; 7] = [5, 7, 9, 11, 13, 16, 20];
+    const DILATIONS: [usize; 7] = [1, 2, 4, 8, 16, 32, 64];
+
+    fn shapes() -> Vec<(usize, usize, usize, usize)> {
+        let mut v = Vec::new();
+        for cin0 in [2, 3] {
+            for filters in [S_FILTERS, XL_FILTERS] {
+                let mut cin = cin0;
+                for l in 0..7 {
+                    let s = (cin, filters[l], KERNELS[l], DILATIONS[l]);
+                    if !v.contains(&s) {
+                        v.push(s);
+                    }
+                    cin = filters[l];
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn sparse_equals_burn_with_gradients_on_every_magnet_layer() {
+        let device = Device::flex().autodiff();
+        for (i, (cin, cout, k, d)) in shapes().into_iter().enumerate() {
+            for w in [200, 50] {
+                let seed = 1000 * i as u64 + w as u64;
+                let conv = layer(cin, cout, k, d, seed, &device);
+                let x = random_tensor([2, cin, w], seed + 7, &device);
+                let probe = random_tensor([2, cout, w], seed + 9, &device);
+                let what = format!("cin {cin} cout {cout} k {k} d {d} w {w}");
+                let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
+                let sparse = conv.clone().with_imp(ConvImpl::Sparse);
+                let got = run(&sparse, &x, &probe, |c, x| c.forward(x));
+                assert_outs_close(got, &reference, &format!("{what} sparse"));
+                for strategy in [SparseStrategy::Im2col, SparseStrategy::OutShift] {
+                    let got = run(&conv, &x, &probe, |c, x| c.forward_strategy(x, strategy));
+                    assert_outs_close(got, &reference, &format!("{what} {strategy:?}"));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn parameter_count_matches_pytorch() {
+        let device = Device::flex();
+        let conv = SameConv1dConfig::new(2, 32, 5, 1).init(&device);
+        assert_eq!(conv.num_params(), 32 * 2 * 5 + 32);
+    }
+}

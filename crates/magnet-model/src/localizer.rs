@@ -1,0 +1,510 @@
+//! Inference from a run directory: [`Localizer`] (whole traces, window sets, raw windows)
+//! and [`StreamLocator`] (one 50 Hz sample at a time, causal gravity).
+use std::collections::VecDeque;
+use std::path::Path;
+
+use burn::prelude::*;
+use magcore::features::FeatureSet;
+use magcore::gravity::{CausalButterworth, GravityConfig, MadgwickImu};
+use magcore::normalize::Normalizer;
+use magcore::pipeline::Pipeline;
+use magcore::rotation::RotationSpec;
+use magcore::trace::Trace;
+use magcore::window::{SequenceSet, WindowConfig, WindowRef};
+
+use crate::artifact::{self, ArtifactConfig};
+use crate::conv::ConvImpl;
+use crate::error::{ModelError, Result};
+use crate::network::Network;
+
+/// Windows per forward call in batched prediction.
+pub const PREDICT_BATCH: usize = 256;
+
+/// A trained network with its feature pipeline, window and normaliser.
+#[derive(Debug, Clone)]
+pub struct Localizer {
+    config: ArtifactConfig,
+    network: Network,
+    device: Device,
+}
+
+impl Localizer {
+    /// Loads a run directory (see [`artifact::load`] for the checks).
+    pub fn load(dir: impl AsRef<Path>) -> Result<Localizer, ModelError> {
+        let a = artifact::load(dir.as_ref())?;
+        Ok(Localizer {
+            config: a.config,
+            network: a.network,
+            device: Device::flex(),
+        })
+    }
+
+    /// Wraps an in-memory network (e.g. right after training); no checks beyond channels.
+    pub fn from_parts(config: ArtifactConfig, network: Network) -> Result<Localizer, ModelError> {
+        if config.network.in_channels() != config.pipeline.features.channels() {
+            return Err(ModelError::Input(
+                "network and pipeline disagree on input channels".into(),
+            ));
+        }
+        Ok(Localizer {
+            config,
+            network,
+            device: Device::flex(),
+        })
+    }
+
+    /// Computes convolutions with `imp` (same results, different speed).
+    pub fn with_conv_impl(mut self, imp: ConvImpl) -> Self {
+        self.network = self.network.with_conv_impl(imp);
+        self
+    }
+
+    /// The feature pipeline the model was trained with.
+    pub fn pipeline(&self) -> &Pipeline {
+        &self.config.pipeline
+    }
+
+    /// The training window (length = the network's input length).
+    pub fn window(&self) -> WindowConfig {
+        self.config.window
+    }
+
+    /// The normaliser fitted on the training traces.
+    pub fn normalizer(&self) -> &Normalizer {
+        &self.config.normalizer
+    }
+
+    /// The full artifact configuration.
+    pub fn config(&self) -> &ArtifactConfig {
+        &self.config
+    }
+
+    /// The network.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// Errors with a clear message unless the model was trained on `expected` features.
+    pub fn check_features(&self, expected: FeatureSet) -> Result<(), ModelError> {
+        let model = self.config.pipeline.features;
+        if model == expected {
+            Ok(())
+        } else {
+            Err(ModelError::FeatureMismatch {
+                model: model.to_string(),
+                model_channels: model.channels(),
+                input: expected.to_string(),
+                input_channels: expected.channels(),
+            })
+        }
+    }
+
+    fn channels(&self) -> usize {
+        self.config.in_channels
+    }
+
+    /// Normalises a `[n, C, W]` buffer in place and runs the network: positions in metres.
+    fn run_normalising(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
+        let (c, w) = (self.channels(), self.config.window.len);
+        let nz = &self.config.normalizer;
+        for (i, v) in buf.iter_mut().enumerate() {
+            let ch = (i / w) % c;
+            *v = (*v - nz.feat_mean[ch]) / nz.feat_std[ch];
+        }
+        let x = Tensor::<3>::from_data(TensorData::new(buf.to_vec(), [n, c, w]), &self.device);
+        let y = self.network.forward(x).into_data();
+        let y = y
+            .try_into_vec::<f32>()
+            .map_err(|e| ModelError::Input(format!("network output: {e:?}")))?;
+        out.extend(y.chunks_exact(2).map(|p| nz.target_to_pos([p[0], p[1]])));
+        Ok(())
+    }
+
+    /// Positions (m) of `n` raw (unnormalised) feature windows laid out `[n, C, W]`
+    /// channel-major, as [`SequenceSet::fill_inputs`] writes them.
+    pub fn predict_windows(&self, inputs: &[f32], n: usize) -> Result<Vec<[f64; 2]>> {
+        let per = self.channels() * self.config.window.len;
+        if inputs.len() != n * per {
+            return Err(ModelError::Input(format!(
+                "{} input values for {n} windows of {} channels x {} samples (expected {})",
+                inputs.len(),
+                self.channels(),
+                self.config.window.len,
+                n * per
+            )));
+        }
+        let mut out = Vec::with_capacity(n);
+        let mut buf = Vec::with_capacity(PREDICT_BATCH * per);
+        for chunk in inputs.chunks(PREDICT_BATCH * per) {
+            buf.clear();
+            buf.extend_from_slice(chunk);
+            self.run_normalising(&mut buf, chunk.len() / per, &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Positions (m) of the windows `refs` of a raw (unnormalised) `set`, batched.
+    pub fn predict_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<Vec<[f64; 2]>> {
+        if !set.is_empty() && set.channels() != self.channels() {
+            return Err(ModelError::Input(format!(
+                "sequence set has {} channels, the model takes {} (`{}` features)",
+                set.channels(),
+                self.channels(),
+                self.config.pipeline.features
+            )));
+        }
+        let len = self.config.window.len;
+        if let Some(r) = refs.iter().find(|r| {
+            r.trace >= set.len() || r.end + 1 < len || r.end >= set.features[r.trace].n_samples
+        }) {
+            return Err(ModelError::Input(format!(
+                "window {r:?} does not fit the set (window length {len})"
+            )));
+        }
+        let mut out = Vec::with_capacity(refs.len());
+        let mut buf = Vec::new();
+        for chunk in refs.chunks(PREDICT_BATCH) {
+            set.fill_inputs(chunk, len, &mut buf);
+            self.run_normalising(&mut buf, chunk.len(), &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Positions along a trace every training stride ([`Localizer::locate`] with
+    /// `window().stride`): `(t_s, [x, y])` in s and m.
+    pub fn predict(&self, trace: &Trace) -> Result<Vec<(f64, [f64; 2])>> {
+        self.locate(trace, self.config.window.stride)
+    }
+
+    /// Positions along a trace: features by the stored pipeline, a window ending every
+    /// `stride` samples; returns (time of the window's last sample in s, position in m).
+    pub fn locate(&self, trace: &Trace, stride: usize) -> Result<Vec<(f64, [f64; 2])>> {
+        if stride == 0 {
+            return Err(ModelError::config("stride", "must be at least 1"));
+        }
+        let prepared = self.config.pipeline.prepare(trace)?;
+        let set = self.config.pipeline.sequences(
+            std::slice::from_ref(&prepared),
+            &RotationSpec::None,
+            0,
+        )?;
+        let refs = set.windows(
+            WindowConfig {
+                len: self.config.window.len,
+                stride,
+            },
+            None,
+        );
+        let pos = self.predict_set(&set, &refs)?;
+        Ok(refs
+            .iter()
+            .zip(pos)
+            .map(|(r, p)| (trace.t_s[r.end], p))
+            .collect())
+    }
+}
+
+/// Causal up-vector estimator of a stream.
+#[derive(Debug, Clone)]
+enum StreamGravity {
+    None,
+    Butterworth(CausalButterworth),
+    Madgwick {
+        filter: MadgwickImu,
+        last_t: Option<f64>,
+    },
+}
+
+/// Streaming localisation: push one sample at a time, get a position every `every`
+/// samples once a full window is in.
+///
+/// Gravity is the pipeline's causal variant: a zero-phase Butterworth becomes the causal
+/// Butterworth of the same cutoff; Madgwick is causal already. Its first seconds therefore
+/// differ slightly from the offline [`Localizer::locate`].
+#[derive(Debug, Clone)]
+pub struct StreamLocator {
+    loc: Localizer,
+    gravity: StreamGravity,
+    every: usize,
+    channels: Vec<VecDeque<f32>>,
+    since_last: usize,
+    buf: Vec<f32>,
+}
+
+impl StreamLocator {
+    /// A stream over `loc`'s model yielding a position every `every` samples.
+    pub fn new(loc: &Localizer, every: usize) -> Result<StreamLocator> {
+        if every == 0 {
+            return Err(ModelError::config("every", "must be at least 1"));
+        }
+        let p = loc.pipeline();
+        let gravity = match (p.features, p.gravity) {
+            (FeatureSet::Raw, _) => StreamGravity::None,
+            (FeatureSet::Inv, GravityConfig::Butterworth { cutoff_hz, .. }) => {
+                StreamGravity::Butterworth(CausalButterworth::new(
+                    cutoff_hz,
+                    magcore::trace::DEFAULT_RATE_HZ,
+                )?)
+            }
+            (FeatureSet::Inv, GravityConfig::Madgwick { beta }) => StreamGravity::Madgwick {
+                filter: MadgwickImu::new(beta)?,
+                last_t: None,
+            },
+        };
+        let w = loc.window().len;
+        Ok(StreamLocator {
+            loc: loc.clone(),
+            gravity,
+            every,
+            channels: vec![VecDeque::with_capacity(w + 1); loc.channels()],
+            since_last: 0,
+            buf: Vec::with_capacity(w * loc.channels()),
+        })
+    }
+
+    /// Feeds one sample (time s, magnetometer µT, accelerometer m/s², gyroscope rad/s
+    /// when the pipeline uses Madgwick), sensor frame. Returns `(t_s, position)` when a
+    /// position is due.
+    pub fn push(
+        &mut self,
+        t_s: f64,
+        mag_ut: [f64; 3],
+        acc_ms2: [f64; 3],
+        gyro_rads: Option<[f64; 3]>,
+    ) -> Result<Option<(f64, [f64; 2])>> {
+        let up = match &mut self.gravity {
+            StreamGravity::None => None,
+            StreamGravity::Butterworth(f) => Some(f.update(acc_ms2.into())),
+            StreamGravity::Madgwick { filter, last_t } => {
+                let gyro = gyro_rads.ok_or_else(|| {
+                    ModelError::Input(
+                        "this model's pipeline uses Madgwick gravity: push gyroscope samples"
+                            .into(),
+                    )
+                })?;
+                let dt = last_t.map_or(1.0 / magcore::trace::DEFAULT_RATE_HZ, |l| {
+                    (t_s - l).max(0.0)
+                });
+                *last_t = Some(t_s);
+                Some(filter.update(acc_ms2.into(), gyro.into(), dt))
+            }
+        };
+        let values: Vec<f32> = match up {
+            None => mag_ut.iter().map(|&v| v as f32).collect(),
+            Some(up) => {
+                let norm =
+                    (mag_ut[0] * mag_ut[0] + mag_ut[1] * mag_ut[1] + mag_ut[2] * mag_ut[2]).sqrt();
+                let dot = mag_ut[0] * up[0] + mag_ut[1] * up[1] + mag_ut[2] * up[2];
+                vec![norm as f32, dot as f32]
+            }
+        };
+        let w = self.loc.window().len;
+        for (ch, v) in self.channels.iter_mut().zip(values) {
+            if ch.len() == w {
+                ch.pop_front();
+            }
+            ch.push_back(v);
+        }
+        self.since_last += 1;
+        if self.channels[0].len() < w || self.since_last < self.every {
+            return Ok(None);
+        }
+        self.since_last = 0;
+        self.buf.clear();
+        for ch in &self.channels {
+            self.buf.extend(ch.iter());
+        }
+        let mut out = Vec::with_capacity(1);
+        let mut buf = std::mem::take(&mut self.buf);
+        let r = self.loc.run_normalising(&mut buf, 1, &mut out);
+        self.buf = buf;
+        r?;
+        Ok(out.first().map(|p| (t_s, *p)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::artifact::{ArtifactConfig, Meta, save, weights_bytes};
+    use crate::network::Arch;
+    use crate::testutil::{tiny_config, toy_set};
+    use magcore::trace::TraceMeta;
+
+    fn model(features: FeatureSet) -> (ArtifactConfig, Network) {
+        let c = features.channels();
+        let cfg = tiny_config();
+        let network = Arch::S.network(c, cfg.layers.as_deref()).unwrap();
+        let net = network.init_seeded(&Device::flex(), 3);
+        let normalizer = Normalizer {
+            feat_mean: (0..c).map(|i| 10.0 * i as f32).collect(),
+            feat_std: vec![20.0; c],
+            pos_mean: [5.0, 6.0],
+            pos_std: [2.0, 3.0],
+        };
+        let pipeline = Pipeline {
+            features,
+            ..Pipeline::default()
+        };
+        (
+            ArtifactConfig {
+                arch: Arch::S,
+                in_channels: c,
+                network,
+                pipeline,
+                window: cfg.window,
+                normalizer,
+            },
+            net,
+        )
+    }
+
+    fn saved(features: FeatureSet) -> (tempfile::TempDir, Localizer) {
+        let (cfg, net) = model(features);
+        let dir = tempfile::tempdir().unwrap();
+        save(dir.path(), &cfg, &weights_bytes(&net).unwrap(), 3).unwrap();
+        (dir, Localizer::from_parts(cfg, net).unwrap())
+    }
+
+    fn trace(n: usize) -> Trace {
+        Trace {
+            meta: TraceMeta {
+                building: "t".into(),
+                trial: "1".into(),
+                ..Default::default()
+            },
+            rate_hz: 50.0,
+            t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
+            mag_ut: (0..n)
+                .map(|i| [20.0, 5.0 * (i as f64 * 0.1).sin(), -45.0].into())
+                .collect(),
+            acc_ms2: vec![[0.0, 0.0, 9.81].into(); n],
+            gyro_rads: None,
+            pos_m: (0..n).map(|i| [i as f64 * 0.02, 1.0]).collect(),
+            z_m: None,
+            world_from_device: None,
+        }
+    }
+
+    #[test]
+    fn predictions_survive_save_and_load() {
+        let (dir, mem) = saved(FeatureSet::Inv);
+        let loaded = Localizer::load(dir.path()).unwrap();
+        assert_eq!(loaded.config(), mem.config());
+        let set = toy_set(3, 40, 5);
+        let refs = set.windows(loaded.window(), None);
+        let a = mem.predict_set(&set, &refs).unwrap();
+        assert_eq!(a, loaded.predict_set(&set, &refs).unwrap());
+        let mut raw = Vec::new();
+        set.fill_inputs(&refs, 16, &mut raw);
+        assert_eq!(a, loaded.predict_windows(&raw, refs.len()).unwrap());
+        assert!(loaded.predict_windows(&raw[1..], refs.len()).is_err());
+    }
+
+    #[test]
+    fn feature_mismatch_is_a_clear_error() {
+        let (_d, loc) = saved(FeatureSet::Inv);
+        assert!(loc.check_features(FeatureSet::Inv).is_ok());
+        let e = loc.check_features(FeatureSet::Raw).unwrap_err().to_string();
+        assert!(e.contains("trained on `inv`") && e.contains("`raw`"), "{e}");
+        let mut set = SequenceSet::default();
+        let f = magcore::FeatureMatrix {
+            channels: 3,
+            n_samples: 20,
+            data: vec![0.0; 60],
+        };
+        set.push("a", f, vec![[0.0, 0.0]; 20]).unwrap();
+        assert!(
+            loc.predict_set(&set, &set.windows(loc.window(), None))
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn truncated_weights_are_an_error_not_a_panic() {
+        let (dir, _) = saved(FeatureSet::Inv);
+        let w = dir.path().join(artifact::WEIGHTS_FILE);
+        let bytes = std::fs::read(&w).unwrap();
+        std::fs::write(&w, &bytes[..bytes.len() / 2]).unwrap();
+        let e = Localizer::load(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("checksum mismatch: file corrupted or truncated"),
+            "{e}"
+        );
+        // Even with a matching checksum, a truncated record is an error.
+        let meta_path = dir.path().join(artifact::META_FILE);
+        let mut meta: Meta = serde_json::from_slice(&std::fs::read(&meta_path).unwrap()).unwrap();
+        meta.sha256_weights = artifact::sha256_hex(&bytes[..bytes.len() / 2]);
+        std::fs::write(&meta_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+        assert!(Localizer::load(dir.path()).is_err());
+    }
+
+    #[test]
+    fn other_format_version_is_refused() {
+        let (dir, _) = saved(FeatureSet::Inv);
+        let meta_path = dir.path().join(artifact::META_FILE);
+        let mut meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&meta_path).unwrap()).unwrap();
+        meta["format_version"] = 2.into();
+        std::fs::write(&meta_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+        let e = Localizer::load(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("has format version 2, this build reads 1"),
+            "{e}"
+        );
+        std::fs::remove_file(&meta_path).unwrap();
+        assert!(
+            Localizer::load(dir.path())
+                .unwrap_err()
+                .to_string()
+                .contains("not a finished run directory")
+        );
+    }
+
+    #[test]
+    fn locate_gives_one_position_per_stride() {
+        let (_d, loc) = saved(FeatureSet::Inv);
+        let t = trace(300);
+        let out = loc.locate(&t, 10).unwrap();
+        assert_eq!(out.len(), (300 - 16) / 10 + 1);
+        assert_eq!(out[0].0, t.t_s[15]);
+        assert_eq!(out[1].0, t.t_s[25]);
+        assert!(
+            out.iter()
+                .all(|(_, p)| p[0].is_finite() && p[1].is_finite())
+        );
+    }
+
+    #[test]
+    fn stream_matches_offline_when_gravity_is_steady() {
+        for features in [FeatureSet::Raw, FeatureSet::Inv] {
+            let (_d, loc) = saved(features);
+            let t = trace(120);
+            let offline = loc.locate(&t, 10).unwrap();
+            let mut s = StreamLocator::new(&loc, 10).unwrap();
+            let mut online = Vec::new();
+            for i in 0..t.len() {
+                let v = |x: &[f64]| [x[0], x[1], x[2]];
+                if let Some(p) = s
+                    .push(
+                        t.t_s[i],
+                        v(t.mag_ut[i].as_slice()),
+                        v(t.acc_ms2[i].as_slice()),
+                        None,
+                    )
+                    .unwrap()
+                {
+                    online.push(p);
+                }
+            }
+            assert_eq!(online.len(), offline.len(), "{features}");
+            for (a, b) in online.iter().zip(&offline) {
+                assert_eq!(a.0, b.0);
+                assert!(
+                    (a.1[0] - b.1[0]).abs() < 1e-4 && (a.1[1] - b.1[1]).abs() < 1e-4,
+                    "{features}: {a:?} vs {b:?}"
+                );
+            }
+        }
+    }
+}

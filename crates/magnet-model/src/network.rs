@@ -1,0 +1,249 @@
+//! [`Network`]: the one module type training and inference use for every [`Arch`], and its
+//! serialisable [`NetworkConfig`].
+//!
+//! Initialisation is seeded by our own RNG ([`NetworkConfig::init_seeded`]), not burn's
+//! process-wide one (shared by all threads), so the same seed gives the same weights even
+//! while other code draws burn random numbers concurrently.
+use burn::module::{ModuleMapper, Param};
+use burn::prelude::*;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+
+use crate::baselines::{LstmRegressor, LstmRegressorConfig, cnn_layers};
+use crate::conv::ConvImpl;
+use crate::error::{ModelError, Result};
+use crate::magnet::{ConvLayer, MagNet, MagNetConfig};
+
+/// Network architecture chosen by the user.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Arch {
+    /// MagNetS (362,434 parameters at 2 channels).
+    S,
+    /// MagNetXL (1,020,066 parameters at 2 channels).
+    Xl,
+    /// Plain CNN baseline: MagNetS filters, kernel 7, no dilation.
+    Cnn,
+    /// LSTM baseline.
+    Lstm,
+}
+
+impl Arch {
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Arch::S => "s",
+            Arch::Xl => "xl",
+            Arch::Cnn => "cnn",
+            Arch::Lstm => "lstm",
+        }
+    }
+
+    /// The network of this architecture for `in_channels` inputs; `layers` replaces the
+    /// conv table of S/XL/CNN (an error for LSTM).
+    pub fn network(
+        self,
+        in_channels: usize,
+        layers: Option<&[ConvLayer]>,
+    ) -> Result<NetworkConfig> {
+        let cfg = match (self, layers) {
+            (Arch::Lstm, Some(_)) => {
+                return Err(ModelError::config(
+                    "layers",
+                    "a layer table applies to conv archs (s, xl, cnn), not lstm",
+                ));
+            }
+            (Arch::Lstm, None) => NetworkConfig::Lstm(LstmRegressorConfig::new(in_channels)),
+            (_, Some(l)) => NetworkConfig::MagNet(MagNetConfig::new(in_channels, l.to_vec())),
+            (Arch::S, None) => NetworkConfig::MagNet(MagNetConfig::s(in_channels)),
+            (Arch::Xl, None) => NetworkConfig::MagNet(MagNetConfig::xl(in_channels)),
+            (Arch::Cnn, None) => {
+                NetworkConfig::MagNet(MagNetConfig::new(in_channels, cnn_layers()))
+            }
+        };
+        cfg.check()?;
+        Ok(cfg)
+    }
+}
+
+impl std::str::FromStr for Arch {
+    type Err = ModelError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "s" => Ok(Arch::S),
+            "xl" => Ok(Arch::Xl),
+            "cnn" => Ok(Arch::Cnn),
+            "lstm" => Ok(Arch::Lstm),
+            other => Err(ModelError::config(
+                "arch",
+                format!("`{other}` is not one of: s, xl, cnn, lstm"),
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Arch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Everything needed to rebuild a [`Network`] (stored in an artifact's config.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum NetworkConfig {
+    /// MagNet-style conv stack (S, XL, CNN baseline, user tables).
+    MagNet(MagNetConfig),
+    /// LSTM regressor.
+    Lstm(LstmRegressorConfig),
+}
+
+impl NetworkConfig {
+    /// Input channels.
+    pub fn in_channels(&self) -> usize {
+        match self {
+            NetworkConfig::MagNet(c) => c.in_channels,
+            NetworkConfig::Lstm(c) => c.in_channels,
+        }
+    }
+
+    /// Validates sizes.
+    pub fn check(&self) -> Result<()> {
+        match self {
+            NetworkConfig::MagNet(c) => c.check(),
+            NetworkConfig::Lstm(c) => c.check(),
+        }
+    }
+
+    /// Builds the network with burn's initialisation (draws from burn's global RNG).
+    pub fn init(&self, device: &Device) -> Network {
+        match self {
+            NetworkConfig::MagNet(c) => Network::MagNet(c.init(device)),
+            NetworkConfig::Lstm(c) => Network::Lstm(c.init(device)),
+        }
+    }
+
+    /// Builds the network with every parameter drawn from `Pcg64Mcg::seed_from_u64(seed)`:
+    /// uniform in ±1/√fan_in (PyTorch's default for Conv1d, Linear and their biases).
+    pub fn init_seeded(&self, device: &Device, seed: u64) -> Network {
+        let net = self.init(device);
+        let mut mapper = SeededInit {
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            fan_in: 1,
+        };
+        net.map(&mut mapper)
+    }
+}
+
+/// Re-draws every float parameter; fan-in from the shape: conv weight `[out, in, k]` ->
+/// in·k, linear weight `[in, out]` -> in, a bias uses the fan-in of the weight before it.
+struct SeededInit {
+    rng: Pcg64Mcg,
+    fan_in: usize,
+}
+
+impl ModuleMapper for SeededInit {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let shape = param.lazy_shape();
+        let dims = shape.as_slice();
+        match dims.len() {
+            0 | 1 => {}
+            2 => self.fan_in = dims[0],
+            _ => self.fan_in = dims[1..].iter().product(),
+        }
+        let bound = 1.0 / (self.fan_in.max(1) as f32).sqrt();
+        let n = shape.num_elements();
+        let values: Vec<f32> = (0..n)
+            .map(|_| self.rng.random_range(-bound..bound))
+            .collect();
+        let device = param.lazy_device();
+        Param::from_data(TensorData::new(values, shape), &device)
+    }
+}
+
+/// Every architecture behind one module type.
+// The LSTM variant is ~2.4 KB of handles: moved once per optimiser step, negligible.
+#[allow(clippy::large_enum_variant)]
+#[derive(Module, Debug)]
+pub enum Network {
+    /// Conv stack.
+    MagNet(MagNet),
+    /// LSTM regressor.
+    Lstm(LstmRegressor),
+}
+
+impl Network {
+    /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        match self {
+            Network::MagNet(n) => n.forward(x),
+            Network::Lstm(n) => n.forward(x),
+        }
+    }
+
+    /// The same network with convolutions computed by `imp` (no effect on LSTM).
+    pub fn with_conv_impl(self, imp: ConvImpl) -> Self {
+        match self {
+            Network::MagNet(n) => Network::MagNet(n.with_conv_impl(imp)),
+            other => other,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn weights(net: &Network) -> Vec<f32> {
+        crate::testutil::params_of(net)
+    }
+
+    #[test]
+    fn arch_parses_its_names() {
+        for a in [Arch::S, Arch::Xl, Arch::Cnn, Arch::Lstm] {
+            assert_eq!(a.name().parse::<Arch>().unwrap(), a);
+            assert_eq!(
+                serde_json::to_string(&a).unwrap(),
+                format!("\"{}\"", a.name())
+            );
+        }
+        assert!(
+            "m".parse::<Arch>()
+                .unwrap_err()
+                .to_string()
+                .contains("s, xl, cnn, lstm")
+        );
+    }
+
+    #[test]
+    fn seeded_init_is_reproducible_and_seed_dependent() {
+        let dev = Device::flex();
+        let cfg = Arch::Cnn.network(2, None).unwrap();
+        let a = weights(&cfg.init_seeded(&dev, 7));
+        assert_eq!(a, weights(&cfg.init_seeded(&dev, 7)));
+        assert_ne!(a, weights(&cfg.init_seeded(&dev, 8)));
+    }
+
+    #[test]
+    fn network_config_round_trips_through_json() {
+        for arch in [Arch::S, Arch::Lstm] {
+            let cfg = arch.network(3, None).unwrap();
+            let json = serde_json::to_string(&cfg).unwrap();
+            assert_eq!(serde_json::from_str::<NetworkConfig>(&json).unwrap(), cfg);
+        }
+    }
+
+    #[test]
+    fn every_arch_gives_batch_by_two() {
+        let dev = Device::flex();
+        for arch in [Arch::S, Arch::Cnn, Arch::Lstm] {
+            let net = arch.network(2, None).unwrap().init_seeded(&dev, 1);
+            assert_eq!(
+                net.forward(Tensor::<3>::zeros([2, 2, 16], &dev)).dims(),
+                [2, 2],
+                "{arch}"
+            );
+        }
+    }
+}

@@ -1,0 +1,82 @@
+//! Shared fixtures of the unit tests.
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::prelude::*;
+use magcore::features::FeatureMatrix;
+use magcore::window::{SequenceSet, WindowConfig};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+use crate::magnet::ConvLayer;
+use crate::network::{Arch, Network};
+use crate::train::TrainConfig;
+
+/// `n` traces of `len` samples, each standing still at a random (x, y) in [0, 20]² m, with
+/// 2 feature channels encoding the position (x/10, y/10) plus noise.
+pub fn toy_set(n: usize, len: usize, seed: u64) -> SequenceSet {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let mut set = SequenceSet::default();
+    for i in 0..n {
+        let (x, y) = (rng.random_range(0.0..20.0), rng.random_range(0.0..20.0));
+        let mut data = Vec::with_capacity(2 * len);
+        for v in [x, y] {
+            for _ in 0..len {
+                data.push((v / 10.0 + rng.random_range(-0.1..0.1)) as f32);
+            }
+        }
+        set.push(
+            format!("toy/{i}"),
+            FeatureMatrix {
+                channels: 2,
+                n_samples: len,
+                data,
+            },
+            vec![[x, y]; len],
+        )
+        .expect("consistent toy trace");
+    }
+    set
+}
+
+/// Two conv layers of 8 filters, windows of 16 samples.
+pub fn tiny_config() -> TrainConfig {
+    let mut cfg = TrainConfig::new(Arch::S);
+    cfg.layers = Some(vec![
+        ConvLayer {
+            filters: 8,
+            kernel: 3,
+            dilation: 1,
+        },
+        ConvLayer {
+            filters: 8,
+            kernel: 3,
+            dilation: 2,
+        },
+    ]);
+    cfg.window = WindowConfig { len: 16, stride: 4 };
+    cfg.epochs = 2;
+    cfg.batch_size = 16;
+    cfg.lr = 5e-3;
+    cfg.seed = 11;
+    cfg
+}
+
+struct Collect(Vec<f32>);
+
+impl ModuleVisitor for Collect {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.extend(
+            param
+                .val()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("f32 params"),
+        );
+    }
+}
+
+/// Every float parameter of `net`, in visiting order.
+pub fn params_of(net: &Network) -> Vec<f32> {
+    let mut c = Collect(Vec::new());
+    net.visit(&mut c);
+    c.0
+}
