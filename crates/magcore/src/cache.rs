@@ -164,13 +164,34 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
             None
         };
         let t = Trace { meta: e.meta, rate_hz: e.rate_hz, t_s, mag_ut, acc_ms2, gyro_rads, pos_m, z_m, world_from_device };
-        t.validate().map_err(|err| Error::data(path, format!("cache holds an invalid trace: {err}")))?;
+        t.validate()
+            .and_then(|()| check_optional_streams(&t))
+            .map_err(|err| Error::data(path, format!("cache holds an invalid trace: {err}")))?;
         traces.push(t);
     }
     if r.pos != bytes.len() {
         return Err(Error::data(path, format!("{} trailing bytes after the last trace", bytes.len() - r.pos)));
     }
     Ok(traces)
+}
+
+/// Checks what [`Trace::validate`] leaves out: finite times, gyroscope, heights and
+/// attitudes (a zero quaternion in the file normalises to NaN).
+fn check_optional_streams(t: &Trace) -> Result<()> {
+    let bad = |what: &str, i: usize| Err(Error::data(&t.meta.source, format!("{what} sample {i} is not finite")));
+    if let Some(i) = t.t_s.iter().position(|x| !x.is_finite()) {
+        return bad("time", i);
+    }
+    if let Some(i) = t.gyro_rads.iter().flatten().position(|v| !v.iter().all(|x| x.is_finite())) {
+        return bad("gyroscope", i);
+    }
+    if let Some(i) = t.z_m.iter().flatten().position(|x| !x.is_finite()) {
+        return bad("height", i);
+    }
+    if let Some(i) = t.world_from_device.iter().flatten().position(|q| !q.coords.iter().all(|x| x.is_finite())) {
+        return bad("attitude", i);
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename).
@@ -233,6 +254,20 @@ mod tests {
         let close = |a: &[Vector3<f64>], b: &[Vector3<f64>]| a.iter().zip(b).all(|(x, y)| (x - y).norm() < 1e-6);
         assert!(close(&back[0].mag_ut, &t.mag_ut));
         assert!(close(back[0].gyro_rads.as_ref().unwrap(), t.gyro_rads.as_ref().unwrap()));
+    }
+
+    #[test]
+    fn non_finite_optional_streams_are_errors() {
+        let mut t = trace();
+        t.gyro_rads.as_mut().unwrap()[2].y = f64::NAN;
+        let bytes = to_bytes(std::slice::from_ref(&t)).unwrap();
+        let e = from_bytes(&bytes, Path::new("c.bin")).unwrap_err().to_string();
+        assert!(e.contains("c.bin") && e.contains("gyroscope sample 2 is not finite"), "{e}");
+        let mut t = trace();
+        t.world_from_device.as_mut().unwrap()[1] = UnitQuaternion::new_unchecked(Quaternion::new(0.0, 0.0, 0.0, 0.0));
+        let bytes = to_bytes(std::slice::from_ref(&t)).unwrap();
+        let e = from_bytes(&bytes, Path::new("c.bin")).unwrap_err().to_string();
+        assert!(e.contains("attitude sample 1 is not finite"), "{e}");
     }
 
     #[test]

@@ -9,11 +9,15 @@
 pub mod cache;
 pub mod error;
 pub mod features;
+pub mod floorplan;
 pub mod gravity;
 pub mod io;
 pub mod knn;
+pub mod magmap;
 pub mod metrics;
 pub mod normalize;
+pub mod particle;
+pub mod pdr;
 pub mod pipeline;
 pub mod resample;
 pub mod rotation;

@@ -8,21 +8,19 @@
 //! - `train_b64_samples_per_s`: 64 / median seconds of one step = forward, L1 loss on
 //!   (x, y), backward, Adam step (lr 1e-3), batch 64.
 //!
-//! The network is a self-contained 7-layer MagNet built from [`SameConv1d`] (conv +
-//! ReLU ×7, mean over time, Dense 64 + ReLU, Dense 2), so the conv implementations can
-//! be compared independently of the training code.
+//! The network is [`crate::magnet::MagNet`] (7 × SameConv1d + ReLU, mean over time,
+//! Dense 64 + ReLU, Dense 2) with the layer table of a [`MagNetArch`].
 
 use std::time::Instant;
 
-use burn::nn::{Linear, LinearConfig};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
 
-use crate::conv::{ConvImpl, SameConv1d, SameConv1dConfig};
+use crate::conv::{ConvImpl, SameConv1d};
+use crate::magnet::{MagNet, MagNetConfig, layer_table};
 
 /// Layer shapes of a MagNet variant.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -38,6 +36,14 @@ pub struct MagNetArch {
 }
 
 impl MagNetArch {
+    /// The network for `channels` inputs, computing its convolutions with `imp`.
+    pub fn init(&self, channels: usize, imp: ConvImpl, device: &Device) -> MagNet {
+        let layers = layer_table(&self.filters, &self.kernels, &self.dilations);
+        MagNetConfig::new(channels, layers)
+            .with_imp(imp)
+            .init(device)
+    }
+
     /// The paper's presets: "s" (MagNetS) and "xl" (MagNetXL).
     pub fn preset(name: &str) -> Option<Self> {
         let filters = match name {
@@ -80,45 +86,6 @@ pub struct BenchReport {
     pub train_b64_samples_per_s: f64,
 }
 
-/// The benchmark network: 7 × (SameConv1d + ReLU), mean over time, Dense 64 + ReLU, Dense 2.
-#[derive(Module, Debug)]
-pub struct BenchMagNet {
-    convs: Vec<SameConv1d>,
-    dense: Linear,
-    head: Linear,
-}
-
-impl BenchMagNet {
-    /// Builds the network for `arch` with `channels` inputs.
-    pub fn new(arch: &MagNetArch, channels: usize, imp: ConvImpl, device: &Device) -> Self {
-        let mut cin = channels;
-        let mut convs = Vec::new();
-        for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
-            convs.push(
-                SameConv1dConfig::new(cin, f, k, d)
-                    .with_imp(imp)
-                    .init(device),
-            );
-            cin = f;
-        }
-        Self {
-            convs,
-            dense: LinearConfig::new(cin, 64).init(device),
-            head: LinearConfig::new(64, 2).init(device),
-        }
-    }
-
-    /// `[batch, channels, time]` -> `[batch, 2]`.
-    pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
-        let mut h = x;
-        for conv in &self.convs {
-            h = relu(conv.forward(h));
-        }
-        let h: Tensor<2> = h.mean_dim(2).squeeze_dim(2);
-        self.head.forward(relu(self.dense.forward(h)))
-    }
-}
-
 /// Median of per-call wall times (seconds) of `f`, over `seconds` after `warmup`
 /// seconds (at least 3 warm-up calls and 3 timed calls).
 pub fn median_call_seconds(seconds: f64, warmup: f64, mut f: impl FnMut()) -> f64 {
@@ -139,7 +106,11 @@ pub fn median_call_seconds(seconds: f64, warmup: f64, mut f: impl FnMut()) -> f6
     times[times.len() / 2]
 }
 
-fn random_tensor<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
+fn random_tensor<const D: usize>(
+    shape: [usize; D],
+    rng: &mut Pcg64Mcg,
+    device: &Device,
+) -> Tensor<D> {
     let n: usize = shape.iter().product();
     let v: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
     Tensor::from_data(TensorData::new(v, shape), device)
@@ -165,7 +136,7 @@ pub fn bench_magnet(
     let device = Device::flex().autodiff();
     device.seed(0);
     let mut rng = Pcg64Mcg::seed_from_u64(0);
-    let mut model = BenchMagNet::new(arch, channels, imp, &device);
+    let mut model = arch.init(channels, imp, &device);
     let params = model.num_params();
 
     let infer = model.valid();
@@ -218,7 +189,11 @@ pub fn process_cpu_seconds() -> f64 {
     let mut ns = 0u64;
     for t in tasks.flatten() {
         if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
-            ns += s.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+            ns += s
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0);
         }
     }
     ns as f64 * 1e-9
@@ -277,8 +252,11 @@ mod tests {
         let device = Device::flex();
         let s = MagNetArch::preset("s").expect("preset");
         let xl = MagNetArch::preset("xl").expect("preset");
-        assert_eq!(BenchMagNet::new(&s, 2, ConvImpl::Burn, &device).num_params(), 362_434);
-        assert_eq!(BenchMagNet::new(&xl, 2, ConvImpl::Burn, &device).num_params(), 1_020_066);
+        assert_eq!(s.init(2, ConvImpl::Burn, &device).num_params(), 362_434);
+        assert_eq!(
+            xl.init(2, ConvImpl::Sparse, &device).num_params(),
+            1_020_066
+        );
     }
 
     #[test]
@@ -294,11 +272,11 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut cin = channels;
         for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
-            let conv = SameConv1dConfig::new(cin, f, k, d).init(&device);
+            let conv = crate::conv::SameConv1dConfig::new(cin, f, k, d).init(&device);
             let mut line = format!("{} cin {cin:3} cout {f:3} k {k:2} d {d:2}:", arch.name);
             let burn = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward(x));
             line += &format!(" burn {:7.2} {:7.2}", burn.0 * 1e3, burn.1 * 1e3);
-            for s in [SparseStrategy::Im2col, SparseStrategy::OutShift] {
+            for s in [SparseStrategy::TapConv, SparseStrategy::OutShift] {
                 let t = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward_strategy(x, s));
                 line += &format!(" | {s:?} {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
             }
@@ -310,21 +288,127 @@ mod tests {
     #[test]
     #[ignore = "measurement, prints a table"]
     fn print_layer_timings() {
-        let batch: usize = std::env::var("BENCH_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(64);
+        let batch: usize = std::env::var("BENCH_BATCH")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(64);
         for name in ["s", "xl"] {
             layer_table(&MagNetArch::preset(name).expect("preset"), 2, batch);
         }
     }
 
     #[test]
-    #[ignore = "measurement, prints JSON lines"]
-    fn print_network_benchmarks() {
-        let secs: f64 = std::env::var("BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    #[ignore = "measurement, prints CPU time per call"]
+    fn print_network_cpu_times() {
+        let device = Device::flex().autodiff();
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
         for name in ["s", "xl"] {
             for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
-                let r = bench_magnet(&MagNetArch::preset(name).expect("preset"), 2, 200, imp, secs, 1.0);
+                let model = MagNetArch::preset(name)
+                    .expect("preset")
+                    .init(2, imp, &device);
+                let infer = model.valid();
+                let x = random_tensor([256, 2, 200], &mut rng, &device).inner();
+                let fwd = mean_call_cpu_seconds(2.0, || {
+                    let _ = infer.forward(x.clone()).into_data();
+                });
+                let x = random_tensor([64, 2, 200], &mut rng, &device);
+                let y = random_tensor([64, 2], &mut rng, &device);
+                let mut optim = AdamConfig::new().init();
+                let mut slot = Some(model);
+                let step = mean_call_cpu_seconds(2.0, || {
+                    if let Some(m) = slot.take() {
+                        let loss = (m.forward(x.clone()) - y.clone()).abs().mean();
+                        let grads = GradientsParams::from_grads(loss.backward(), &m);
+                        slot = Some(optim.step(1e-3, m, grads));
+                    }
+                });
+                println!(
+                    "{name} {imp:?}: infer b256 {:.0} windows per CPU-s, train b64 {:.1} windows per CPU-s",
+                    256.0 / fwd,
+                    64.0 / step
+                );
+            }
+        }
+    }
+
+    #[test]
+    #[ignore = "measurement, prints JSON lines"]
+    fn print_network_benchmarks() {
+        let secs: f64 = std::env::var("BENCH_SECONDS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(3.0);
+        for name in ["s", "xl"] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+                let r = bench_magnet(
+                    &MagNetArch::preset(name).expect("preset"),
+                    2,
+                    200,
+                    imp,
+                    secs,
+                    1.0,
+                );
                 println!("{}", serde_json::to_string(&r).expect("json"));
             }
         }
+    }
+
+    #[test]
+    #[ignore = "measurement of flex primitives"]
+    fn print_primitive_timings() {
+        use burn::tensor::ops::PadMode;
+        let dev = Device::flex();
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let (b, c, w, k, co) = (64, 64, 200, 11, 64);
+        let a2 = random_tensor([b * w, c * k], &mut rng, &dev);
+        let w2 = random_tensor([c * k, co], &mut rng, &dev);
+        let flops = 2.0 * (b * w * c * k * co) as f64;
+        let t = mean_call_cpu_seconds(1.0, || {
+            let _ = a2.clone().matmul(w2.clone()).into_data();
+        });
+        println!(
+            "2d matmul [{},{}]@[{},{}]: {:.2} ms, {:.1} GFLOP/s",
+            b * w,
+            c * k,
+            c * k,
+            co,
+            t * 1e3,
+            flops / t * 1e-9
+        );
+        let wt = random_tensor([1, co, c * k], &mut rng, &dev);
+        let cols = random_tensor([b, c * k, w], &mut rng, &dev);
+        let t = mean_call_cpu_seconds(1.0, || {
+            let _ = wt.clone().matmul(cols.clone()).into_data();
+        });
+        println!(
+            "batched [1,{co},{}]@[{b},{},{w}]: {:.2} ms, {:.1} GFLOP/s",
+            c * k,
+            c * k,
+            t * 1e3,
+            flops / t * 1e-9
+        );
+        let x = random_tensor([b, c, w], &mut rng, &dev);
+        let t = mean_call_cpu_seconds(1.0, || {
+            let _ = x
+                .clone()
+                .slice([0..b, 0..c, 8..w])
+                .pad([(0, 8)], PadMode::Constant(0.0))
+                .into_data();
+        });
+        println!("pad {:?}: {:.3} ms", [b, c, w], t * 1e3);
+        let t = mean_call_cpu_seconds(1.0, || {
+            let parts: Vec<Tensor<3>> = (0..k).map(|_| x.clone()).collect();
+            let _ = Tensor::cat(parts, 1).into_data();
+        });
+        println!("cat {k} x {:?} on dim 1: {:.3} ms", [b, c, w], t * 1e3);
+        let t = mean_call_cpu_seconds(1.0, || {
+            let _ = (x.clone() + x.clone()).into_data();
+        });
+        println!("add {:?}: {:.3} ms", [b, c, w], t * 1e3);
+        let t = mean_call_cpu_seconds(1.0, || {
+            let _ = x.clone().into_data();
+        });
+        println!("into_data {:?}: {:.3} ms", [b, c, w], t * 1e3);
     }
 }

@@ -1,10 +1,22 @@
 //! PyTorch-style `padding='same'` dilated 1D convolution, in two interchangeable
-//! implementations sharing the same parameters.
+//! implementations sharing the same parameters (weight `[out, in, k]`, bias `[out]`,
+//! PyTorch's count), so a checkpoint loads into either.
 //!
-//! - [`ConvImpl::Burn`]: burn's `conv1d` with explicit (left, right) padding.
-//! - [`ConvImpl::Sparse`]: an im2col restricted to the taps that can reach a real
-//!   sample (|offset| < W), followed by one matmul; taps reading only zero padding
-//!   are skipped. Differentiable through burn's autodiff (composed tensor ops).
+//! - [`ConvImpl::Burn`]: burn's `conv1d` with explicit (left, right) padding; computes
+//!   every tap, also those that only ever read zero padding.
+//! - [`ConvImpl::Sparse`] (default): only taps whose offset o = j·d − left satisfies
+//!   |o| < W can touch a real sample; the weight is sliced to that (contiguous) tap
+//!   range and burn's `conv1d` runs with the padding reduced to (−o_first, o_last).
+//!   With W = 200 this drops 14 of the 20 taps of MagNet's last layer and 4 of 16 of
+//!   the sixth. The tap set depends on W, so it is computed from `x.dims()` per call.
+//!
+//! Two composed-op alternatives are kept as measurement knobs ([`SparseStrategy`]):
+//! an im2col over the useful taps + one matmul (slower than `conv1d` on flex: the
+//! shifted copies and the `cat` cost more memory traffic than the matmul saves), and a
+//! per-tap matmul over only the valid input range, zero-padded into place and summed
+//! (no multiply by padding at all, but k_eff pads + adds per layer; used as the
+//! fallback when the useful offsets don't straddle 0). All are tested equal, with
+//! gradients, to `Burn`.
 //!
 //! Padding follows PyTorch: total = d·(k−1), left = total / 2 (floor), right = the
 //! rest; y[t] = Σ_j w[j]·x[t + j·d − left], zero outside 0..W.
@@ -21,9 +33,10 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "lowercase")]
 pub enum ConvImpl {
     /// burn's `conv1d` over the padded input (computes every tap).
-    #[default]
     Burn,
-    /// im2col over the useful taps only, then one matmul.
+    /// Skips the taps that only read zero padding (|offset| ≥ W): burn's `conv1d`
+    /// with the weight sliced to the useful taps and the padding reduced to match.
+    #[default]
     Sparse,
 }
 
@@ -39,7 +52,7 @@ pub struct SameConv1dConfig {
     /// Dilation d.
     pub dilation: usize,
     /// Implementation used by `forward`.
-    #[config(default = "ConvImpl::Burn")]
+    #[config(default = "ConvImpl::Sparse")]
     pub imp: ConvImpl,
 }
 
@@ -102,9 +115,7 @@ pub fn useful_taps(kernel: usize, dilation: usize, w: usize) -> core::ops::Range
     let first = (0..kernel).find(|&j| offset(j) > -w);
     match first {
         Some(first) => {
-            let end = (first..kernel)
-                .find(|&j| offset(j) >= w)
-                .unwrap_or(kernel);
+            let end = (first..kernel).find(|&j| offset(j) >= w).unwrap_or(kernel);
             first..end
         }
         None => 0..0,
@@ -133,7 +144,7 @@ impl SameConv1d {
     }
 
     fn forward_sparse(&self, x: Tensor<3>) -> Tensor<3> {
-        self.forward_strategy(x, SparseStrategy::Im2col)
+        self.forward_strategy(x, SparseStrategy::TapConv)
     }
 
     /// Sparse forward with an explicit strategy (for measurements).
@@ -144,12 +155,35 @@ impl SameConv1d {
         let taps = useful_taps(self.kernel, self.dilation, w);
         let bias = self.bias.val().reshape([1, cout, 1]);
         if taps.is_empty() {
-            return bias.expand([batch, cout, w]);
+            // Only padding is read: the output is the bias. The zero term keeps the
+            // weight and input in the graph so their (zero) gradients exist, as with
+            // `ConvImpl::Burn` (the optimiser then treats both implementations alike).
+            let zero = (self.weight.val().sum() + x.sum()).reshape([1, 1, 1]) * 0.0;
+            return bias.expand([batch, cout, w]) + zero;
         }
         match strategy {
             SparseStrategy::Im2col => self.im2col(x, taps) + bias,
             SparseStrategy::OutShift => self.out_shift(x, taps) + bias,
+            SparseStrategy::TapConv => {
+                let (first, last) = (self.offset(taps.start), self.offset(taps.end - 1));
+                if first <= 0 && last >= 0 {
+                    self.tap_conv(x, taps)
+                } else {
+                    self.out_shift(x, taps) + bias
+                }
+            }
         }
+    }
+
+    /// burn's conv1d over the useful taps only: the weight restricted to `taps` and the
+    /// padding reduced to (−first offset, last offset). Requires first ≤ 0 ≤ last.
+    fn tap_conv(&self, x: Tensor<3>, taps: core::ops::Range<usize>) -> Tensor<3> {
+        let [cout, cin, _] = self.weight.dims();
+        let left = (-self.offset(taps.start)) as usize;
+        let right = self.offset(taps.end - 1) as usize;
+        let weight = self.weight.val().slice([0..cout, 0..cin, taps]);
+        let options = ConvOptions::new_with_padding([1], [(left, right)], [self.dilation], 1);
+        conv1d(x, weight, Some(self.bias.val()), options)
     }
 
     fn offset(&self, j: usize) -> i64 {
@@ -184,11 +218,14 @@ impl SameConv1d {
         let [b, cin, w] = x.dims();
         let [cout, _, _] = self.weight.dims();
         let weight = self.weight.val();
-        let mut acc: Option<Tensor<3>> = None;
-        for j in taps {
+        let device = x.device();
+        taps.map(|j| {
             let o = self.offset(j);
-            let wj = weight.clone().slice([0..cout, 0..cin, j..j + 1]).reshape([1, cout, cin]);
-            let part = if o >= 0 {
+            let wj = weight
+                .clone()
+                .slice([0..cout, 0..cin, j..j + 1])
+                .reshape([1, cout, cin]);
+            if o >= 0 {
                 let o = o as usize;
                 wj.matmul(x.clone().slice([0..b, 0..cin, o..w]))
                     .pad([(0, o)], PadMode::Constant(0.0))
@@ -196,13 +233,10 @@ impl SameConv1d {
                 let o = (-o) as usize;
                 wj.matmul(x.clone().slice([0..b, 0..cin, 0..w - o]))
                     .pad([(o, 0)], PadMode::Constant(0.0))
-            };
-            acc = Some(match acc {
-                Some(a) => a + part,
-                None => part,
-            });
-        }
-        acc.expect("at least one tap")
+            }
+        })
+        .reduce(|acc, part| acc + part)
+        .unwrap_or_else(|| Tensor::zeros([b, cout, w], &device))
     }
 }
 
@@ -214,6 +248,8 @@ pub enum SparseStrategy {
     Im2col,
     /// per-tap matmul on the valid input range, shifted and summed.
     OutShift,
+    /// burn's conv1d with the weight restricted to the useful taps.
+    TapConv,
 }
 
 /// y[.., t] = x[.., t + o] for 0 ≤ t + o < w, else 0 (requires |o| < w).
@@ -223,7 +259,8 @@ fn shift_time(x: Tensor<3>, o: i64, w: usize) -> Tensor<3> {
         x
     } else if o > 0 {
         let o = o as usize;
-        x.slice([0..b, 0..c, o..w]).pad([(0, o)], PadMode::Constant(0.0))
+        x.slice([0..b, 0..c, o..w])
+            .pad([(0, o)], PadMode::Constant(0.0))
     } else {
         let o = (-o) as usize;
         x.slice([0..b, 0..c, 0..w - o])
@@ -245,7 +282,14 @@ mod tests {
         Tensor::from_data(TensorData::new(v, shape), device)
     }
 
-    fn layer(cin: usize, cout: usize, k: usize, d: usize, seed: u64, device: &Device) -> SameConv1d {
+    fn layer(
+        cin: usize,
+        cout: usize,
+        k: usize,
+        d: usize,
+        seed: u64,
+        device: &Device,
+    ) -> SameConv1d {
         let weight = random_tensor([cout, cin, k], seed, device);
         let bias = random_tensor([cout], seed + 1, device);
         SameConv1d {
@@ -270,8 +314,10 @@ mod tests {
         let x: Vec<f32> = (0..10).map(|i| i as f32).collect();
         let x = Tensor::<3>::from_data(TensorData::new(x, [1, 1, 10]), &device);
         let y = conv.forward(x);
-        y.into_data()
-            .assert_approx_eq::<f32>(&TensorData::new(expected.to_vec(), [1, 1, 10]), Tolerance::default());
+        y.into_data().assert_approx_eq::<f32>(
+            &TensorData::new(expected.to_vec(), [1, 1, 10]),
+            Tolerance::default(),
+        );
     }
 
     const K4D2: [f32; 10] = [11., 16., 22., 28., 34., 40., 46., 22., 25., 8.];
@@ -323,7 +369,10 @@ mod tests {
             .iter()
             .zip(bv)
             .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
-        assert!(err <= 1e-5 * scale, "{what}: max abs diff {err} (scale {scale})");
+        assert!(
+            err <= 1e-5 * scale,
+            "{what}: max abs diff {err} (scale {scale})"
+        );
     }
 
     type Outs = (Tensor<3>, Tensor<3>, Tensor<3>, Tensor<1>);
@@ -349,7 +398,11 @@ mod tests {
         assert_close(a.0, b.0.clone(), &format!("{what}: output"));
         assert_close(a.1, b.1.clone(), &format!("{what}: input grad"));
         assert_close(a.2, b.2.clone(), &format!("{what}: weight grad"));
-        assert_close_data(a.3.into_data(), b.3.to_data(), &format!("{what}: bias grad"));
+        assert_close_data(
+            a.3.into_data(),
+            b.3.to_data(),
+            &format!("{what}: bias grad"),
+        );
     }
 
     const S_FILTERS: [usize; 7] = [32, 32, 64, 64, 64, 64, 128];
@@ -388,11 +441,39 @@ mod tests {
                 let sparse = conv.clone().with_imp(ConvImpl::Sparse);
                 let got = run(&sparse, &x, &probe, |c, x| c.forward(x));
                 assert_outs_close(got, &reference, &format!("{what} sparse"));
-                for strategy in [SparseStrategy::Im2col, SparseStrategy::OutShift] {
+                for strategy in [
+                    SparseStrategy::Im2col,
+                    SparseStrategy::OutShift,
+                    SparseStrategy::TapConv,
+                ] {
                     let got = run(&conv, &x, &probe, |c, x| c.forward_strategy(x, strategy));
                     assert_outs_close(got, &reference, &format!("{what} {strategy:?}"));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn sparse_equals_burn_on_windows_shorter_than_the_taps() {
+        let device = Device::flex().autodiff();
+        // (cin, cout, k, d, w): no useful tap at all (output = bias); only negative
+        // offsets (last < 0, the shifted-matmul path); one tap; odd total padding.
+        let cases = [
+            (64, 128, 20, 64, 16),
+            (2, 3, 2, 7, 4),
+            (3, 4, 3, 8, 5),
+            (3, 4, 4, 1, 3),
+        ];
+        for (i, (cin, cout, k, d, w)) in cases.into_iter().enumerate() {
+            let seed = 77 + 10 * i as u64;
+            let conv = layer(cin, cout, k, d, seed, &device);
+            let x = random_tensor([2, cin, w], seed + 7, &device);
+            let probe = random_tensor([2, cout, w], seed + 9, &device);
+            let what = format!("cin {cin} cout {cout} k {k} d {d} w {w}");
+            let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
+            let sparse = conv.clone().with_imp(ConvImpl::Sparse);
+            let got = run(&sparse, &x, &probe, |c, x| c.forward(x));
+            assert_outs_close(got, &reference, &what);
         }
     }
 

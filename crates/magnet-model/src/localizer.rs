@@ -452,6 +452,12 @@ mod tests {
             e.contains("has format version 2, this build reads 1"),
             "{e}"
         );
+        meta["format_version"] = 1.into();
+        std::fs::write(&meta_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+        assert!(Localizer::load(dir.path()).is_ok());
+        std::fs::write(dir.path().join(artifact::CONFIG_FILE), b"{\"arch\": \"s\"").unwrap();
+        let e = Localizer::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("config.json"), "{e}");
         std::fs::remove_file(&meta_path).unwrap();
         assert!(
             Localizer::load(dir.path())

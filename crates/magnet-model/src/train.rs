@@ -94,6 +94,20 @@ fn default_rotation() -> RotationSpec {
 }
 
 /// Training settings (TOML/JSON; unknown keys are an error). Validate with [`TrainConfig::check`].
+///
+/// ```
+/// use magnet_model::train::{Schedule, TrainConfig};
+/// let cfg: TrainConfig = serde_json::from_str(
+///     r#"{"arch": "s", "epochs": 30, "schedule": {"kind": "step", "every": 10, "gamma": 0.5},
+///         "train_rotation": "random:5:1"}"#,
+/// )
+/// .unwrap();
+/// assert_eq!(cfg.schedule, Schedule::Step { every: 10, gamma: 0.5 });
+/// let valid = cfg.check().unwrap(); // derefs to the TrainConfig
+/// assert_eq!(valid.batch_size, 64);
+/// let bad: TrainConfig = serde_json::from_str(r#"{"arch": "s", "lr": 0}"#).unwrap();
+/// assert!(bad.check().unwrap_err().to_string().contains("`lr`"));
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
@@ -840,7 +854,10 @@ mod tests {
             Localizer::load(a.path()).unwrap(),
             Localizer::load(b.path()).unwrap(),
         );
-        assert_eq!(params_of(la.network()), params_of(lb.network()));
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
         let set = toy_set(3, 40, 9);
         let refs = set.windows(la.window(), None);
         assert_eq!(
@@ -876,7 +893,10 @@ mod tests {
             Localizer::load(a.path()).unwrap(),
             Localizer::load(b.path()).unwrap(),
         );
-        assert_eq!(params_of(la.network()), params_of(lb.network()));
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
         let lines = |d: &Path| {
             std::fs::read_to_string(d.join("metrics.jsonl"))
                 .unwrap()

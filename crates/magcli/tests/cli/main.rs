@@ -1,1 +1,7 @@
-fn main(){}
+//! magcli integration tests: one test binary (each burn-linked binary is large), one module
+//! per area. Help texts are snapshots in `snapshots/`; rewrite them with
+//! `UPDATE_SNAPSHOTS=1 cargo test --release -p magcli --test cli`.
+mod common;
+mod errors;
+mod help;
+mod workflow;

@@ -11,6 +11,10 @@
 //!   are the device's (Android: x right, y up the screen, z out of the screen).
 //! - Every row has one number per header column. Rows whose time does not increase are
 //!   dropped and counted.
+//! - Plausibility: a value beyond any sensor's range (|t| > 1e12 s, |m| > 1e5 µT,
+//!   |a| > 1e3 m/s², |g| > 1e3 rad/s, |x|, |y| > 1e7 m) is an error naming its line and
+//!   column, and so is a file whose median |a| is outside 5..15 m/s² (g units, or gravity
+//!   removed) or whose median |m| is outside 1..1000 µT (G, T or nT).
 //! - The trace is resampled to [`ReadOptions::rate_hz`] and split at steps over
 //!   [`ReadOptions::max_gap_s`].
 //!
@@ -45,6 +49,28 @@ pub const UNITS: &str = "time=s accel=m/s2 gyro=rad/s mag=uT pos=m";
 
 const REQUIRED: [&str; 9] = ["t", "mx", "my", "mz", "ax", "ay", "az", "x", "y"];
 const GYRO: [&str; 3] = ["gx", "gy", "gz"];
+
+/// Largest plausible magnitude of a column's values (see the module doc) and its unit.
+fn bound(name: &str) -> (f64, &'static str) {
+    match name.as_bytes().first() {
+        Some(b't') => (1e12, "s"),
+        Some(b'm') => (1e5, "µT"),
+        Some(b'a') => (1e3, "m/s²"),
+        Some(b'g') => (1e3, "rad/s"),
+        _ => (1e7, "m"),
+    }
+}
+
+/// Median of the norms of `v` (0 when empty).
+fn median_norm(v: &[Vector3<f64>]) -> f64 {
+    let mut n: Vec<f64> = v.iter().map(|x| x.norm()).collect();
+    if n.is_empty() {
+        return 0.0;
+    }
+    let k = n.len() / 2;
+    n.select_nth_unstable_by(k, f64::total_cmp);
+    n[k]
+}
 
 /// Parses one CSV trace from text; `path` names it in messages and metadata.
 pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet> {
@@ -121,10 +147,24 @@ pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet>
         row.clear();
         for (c, field) in line.split(',').enumerate() {
             let field = field.trim();
+            let name = names.get(c).map_or("extra", String::as_str);
             match field.parse::<f64>() {
-                Ok(v) if v.is_finite() => row.push(v),
+                Ok(v) if v.is_finite() => {
+                    let (max, unit) = bound(name);
+                    if v.abs() > max {
+                        return Err(Error::parse(
+                            path,
+                            line_no,
+                            format!(
+                                "a value of at most {max:e} {unit} in column {} ({name})",
+                                c + 1
+                            ),
+                            field,
+                        ));
+                    }
+                    row.push(v);
+                }
                 _ => {
-                    let name = names.get(c).map_or("extra", String::as_str);
                     return Err(Error::parse(
                         path,
                         line_no,
@@ -172,6 +212,24 @@ pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet>
         return Err(Error::data(
             path,
             format!("needs at least 2 data rows, found {}", t.len()),
+        ));
+    }
+    let a = median_norm(&acc);
+    if !(5.0..=15.0).contains(&a) {
+        return Err(Error::data(
+            path,
+            format!(
+                "median |a| = {a:.3} m/s² is outside 5..15: ax,ay,az must be m/s² with gravity included (about 9.81 at rest), not g or gravity-free"
+            ),
+        ));
+    }
+    let m = median_norm(&mag);
+    if !(1.0..=1000.0).contains(&m) {
+        return Err(Error::data(
+            path,
+            format!(
+                "median |m| = {m:.3e} µT is outside 1..1000: mx,my,mz must be µT (not G, T or nT)"
+            ),
         ));
     }
     report.add_units(UNITS);
@@ -255,8 +313,13 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
     let mut out = DataSet::default();
     for f in files {
         let bytes = read_bytes(&f)?;
-        let text =
-            std::str::from_utf8(&bytes).map_err(|e| Error::data(&f, format!("not UTF-8: {e}")))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            let ok = &bytes[..e.valid_up_to()];
+            let line = ok.iter().filter(|&&b| b == b'\n').count() as u64 + 1;
+            let start = ok.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+            let found = String::from_utf8_lossy(&bytes[start..(start + 60).min(bytes.len())]);
+            Error::parse(&f, line, "UTF-8 text", found.lines().next().unwrap_or(""))
+        })?;
         let ds = parse_str(text, &f, opts)?;
         out.traces.extend(ds.traces);
         out.report.merge(ds.report);
@@ -378,6 +441,36 @@ mod tests {
         let ds = super::super::read(dir.path(), &ReadOptions::default()).unwrap();
         let ids: Vec<&str> = ds.traces.iter().map(|t| t.meta.trial.as_str()).collect();
         assert_eq!(ids, ["a", "b"]);
+    }
+
+    #[test]
+    fn out_of_range_values_name_line_and_column() {
+        let o = ReadOptions::default();
+        let text = EXAMPLE.replace("-34.1", "-3.41e7");
+        let e = parse_str(&text, Path::new("b.csv"), &o).unwrap_err().to_string();
+        assert!(e.contains("b.csv:4:") && e.contains("at most 1e5 µT in column 3 (my)"), "{e}");
+    }
+
+    #[test]
+    fn wrong_units_are_errors() {
+        let o = ReadOptions::default();
+        let g = "t,mx,my,mz,ax,ay,az,x,y\n0,20,0,-40,0,0,1,0,0\n0.02,20,0,-40,0,0,1,0,0\n";
+        let e = parse_str(g, Path::new("g.csv"), &o).unwrap_err().to_string();
+        assert!(e.contains("median |a| = 1.000 m/s²"), "{e}");
+        let t = "t,mx,my,mz,ax,ay,az,x,y\n0,2e-5,0,-4e-5,0,0,9.8,0,0\n0.02,2e-5,0,-4e-5,0,0,9.8,0,0\n";
+        let e = parse_str(t, Path::new("t.csv"), &o).unwrap_err().to_string();
+        assert!(e.contains("median |m| = 4.472e-5 µT"), "{e}");
+    }
+
+    #[test]
+    fn non_utf8_file_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("u.csv");
+        let mut bytes = EXAMPLE.as_bytes().to_vec();
+        bytes.insert(EXAMPLE.find("0.02").unwrap() + 1, 0xff);
+        std::fs::write(&p, bytes).unwrap();
+        let e = read(&p, &ReadOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("u.csv:4:") && e.contains("UTF-8 text"), "{e}");
     }
 
     proptest::proptest! {

@@ -11,6 +11,10 @@
 //! between waypoints, and only the span from the first to the last waypoint is used; the
 //! streams are resampled onto a uniform grid ([`crate::resample`]).
 //!
+//! Values beyond any sensor's range are errors naming the file and line: |accel| > 1e3
+//! m/s², |mag| > 1e5 µT, |gyro| > 1e3 rad/s, a rotation-vector component > 2 (it is part of
+//! a unit quaternion), |waypoint| > 1e7 m.
+//!
 //! Parsing works on the bytes of the whole file with a hand-rolled line and field
 //! splitter and an exact fast path for short decimals (Clinger's), falling back to
 //! `str::parse::<f64>` for anything longer.
@@ -276,6 +280,16 @@ pub fn parse_raw(bytes: &[u8], path: &Path) -> Result<RawTrace> {
                 row_error(path, line_no, what, line)
             })?;
             start = e + 1;
+        }
+        let (max, what) = match kind {
+            Kind::Acc => (1e3, "an accelerometer value of at most 1e3 m/s²"),
+            Kind::Mag => (1e5, "a magnetometer value of at most 1e5 µT"),
+            Kind::Gyro => (1e3, "a gyroscope value of at most 1e3 rad/s"),
+            Kind::Rot => (2.0, "a rotation-vector component of at most 2 (unit quaternion)"),
+            Kind::Waypoint => (1e7, "a waypoint coordinate of at most 1e7 m"),
+        };
+        if vals.iter().any(|v| v.abs() > max) {
+            return Err(row_error(path, line_no, what, line));
         }
         let v3 = (ts, vals);
         match kind {
@@ -784,6 +798,20 @@ mod tests {
         let s = format!("{FIXTURE}garbage\n");
         let err = parse_str(&s, &path(), &ReadOptions::default()).unwrap_err();
         assert!(matches!(err, Error::Parse { line: 7, .. }), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_file_and_line() {
+        let text = fixture().replacen("\t-30.0\t", "\t-3e9\t", 1);
+        let e = parse_str(&text, &path(), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("abc.txt:") && e.contains("magnetometer value of at most 1e5"), "{e}");
+        let text = fixture().replacen("TYPE_ROTATION_VECTOR\t0.0", "TYPE_ROTATION_VECTOR\t7.5", 1);
+        let e = parse_str(&text, &path(), &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rotation-vector component of at most 2"), "{e}");
     }
 
     #[test]

@@ -11,6 +11,8 @@
 //!   lines are skipped (warned); extra columns are ignored (warned); too few columns is an
 //!   error naming the file and line. A GT file of `t x y z` rows only is accepted.
 //!   Exact duplicate rows and non-increasing timestamps are dropped and counted.
+//!   A value beyond every supported unit's range (|t| > 1e19, |accel| > 1e4, |gyro| > 1e5,
+//!   |mag| > 1e8, |gt| > 1e9, see [`max_abs`]) is an error naming the file and line.
 //! - Units are detected per trial (time from the median step, accel from the median norm,
 //!   gyro from the 99th percentile norm, mag from the median norm, positions in cm from the
 //!   median speed) and written to [`TraceMeta::units`]; [`UnitOverrides`] fixes any of them.
@@ -180,6 +182,21 @@ impl RawStream {
     }
 }
 
+/// Largest plausible magnitude of a stream's values in any unit the reader detects
+/// (accel m/s² or g, gyro rad/s or deg/s, mag down to nT, positions in m or cm); the time
+/// bound admits Unix nanoseconds.
+pub fn max_abs(kind: StreamKind) -> f64 {
+    match kind {
+        StreamKind::Accel => 1e4,
+        StreamKind::Gyro => 1e5,
+        StreamKind::Mag => 1e8,
+        StreamKind::Gt => 1e9,
+    }
+}
+
+/// Largest plausible magnitude of a timestamp (Unix ns are about 1.7e18).
+pub const MAX_ABS_TIME: f64 = 1e19;
+
 /// Parses one stream file's text (liberal rules of the module doc). `path` names the file
 /// in messages; warnings and repair counts go to `report`.
 pub fn parse_stream(
@@ -235,6 +252,27 @@ pub fn parse_stream(
             ));
         }
         data_started = true;
+        if row.first().is_some_and(|t| t.abs() > MAX_ABS_TIME) {
+            return Err(Error::parse(
+                path,
+                line_no,
+                format!("a timestamp of at most {MAX_ABS_TIME:e} in magnitude"),
+                line,
+            ));
+        }
+        let max = max_abs(kind);
+        if let Some(c) = row.iter().skip(1).position(|v| v.abs() > max) {
+            return Err(Error::parse(
+                path,
+                line_no,
+                format!(
+                    "a {} value of at most {max:e} in magnitude (column {})",
+                    kind.name(),
+                    c + 2
+                ),
+                line,
+            ));
+        }
         let w = match width {
             Some(w) => w,
             None if row.len() >= 8 => *width.insert(7),
@@ -409,15 +447,21 @@ pub fn infer_info(root: &Path, dir: &Path, overrides: &[TrialOverride]) -> Trial
     };
     let mut comps = dir.strip_prefix(root).map(names).unwrap_or_default();
     comps.extend(names(root).into_iter().rev());
+    // A folder written by the simulator (`sim-csl`, ...) keeps its own name, so synthetic
+    // buildings are never mistaken for MagPIE's (whose exclusions would then apply).
     let building = comps
         .iter()
-        .find_map(|c| {
-            ["csl", "talbot", "loomis"]
-                .into_iter()
-                .find(|b| c.contains(b))
+        .find(|c| c.starts_with("sim-"))
+        .cloned()
+        .or_else(|| {
+            comps.iter().find_map(|c| {
+                ["csl", "talbot", "loomis"]
+                    .into_iter()
+                    .find(|b| c.contains(b))
+                    .map(String::from)
+            })
         })
-        .unwrap_or("unknown")
-        .to_string();
+        .unwrap_or_else(|| "unknown".to_string());
     let platform = comps
         .iter()
         .find_map(|c| {
@@ -805,10 +849,13 @@ pub fn read(root: &Path, opts: &ReadOptions) -> Result<DataSet> {
     let mut report = ReadReport::default();
     let trials = find_trials(root, &mut report)?;
     if trials.is_empty() {
-        return Err(Error::data(
-            root,
-            "no complete MagPIE trial (Output_{accel,gyro,mag,gt}<N>.txt) found",
-        ));
+        let mut msg =
+            "no complete MagPIE trial (Output_{accel,gyro,mag,gt}<N>.txt) found".to_string();
+        for w in report.warnings.iter().take(5) {
+            msg.push_str("; ");
+            msg.push_str(w);
+        }
+        return Err(Error::data(root, msg));
     }
     let mut traces = Vec::new();
     for files in &trials {
@@ -1169,6 +1216,25 @@ mod tests {
     }
 
     #[test]
+    fn absurd_values_name_file_and_line() {
+        let fx = Fx::default();
+        let mut t = fx.texts();
+        t[2] = format!("1496345678.0 21.4 -3.39e9 -28.7\n{}", t[2]);
+        let err = fx.parse_texts(t).unwrap_err().to_string();
+        assert!(
+            err.contains("Output_mag3.txt:1:") && err.contains("mag value of at most 1e8"),
+            "{err}"
+        );
+        let mut t = fx.texts();
+        t[0] = format!("1e300 0.3 9.6 1.7\n{}", t[0]);
+        let err = fx.parse_texts(t).unwrap_err().to_string();
+        assert!(
+            err.contains("Output_accel3.txt:1:") && err.contains("timestamp of at most 1e19"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn a_gap_splits_the_trial_into_segments() {
         let fx = Fx::default();
         let mut t = fx.texts();
@@ -1304,6 +1370,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("no complete MagPIE trial"), "{err}");
+        assert!(err.contains("trial 1 lacks Output_{gt}1.txt"), "{err}");
     }
 
     proptest::proptest! {

@@ -183,7 +183,13 @@ struct Feature {
 /// Rescales `features` so that the standard deviation of their first-order |B| change
 /// (b̂0·ΔB) sampled along the corridor axes of `building` at `z` equals `sigma`: the
 /// building then has its target σ whatever the draw (scaling keeps curl and div at 0).
-fn calibrate(features: &mut [Feature], sigma: f64, building: &Building, b0_hat: Vector3<f64>, z: f64) {
+fn calibrate(
+    features: &mut [Feature],
+    sigma: f64,
+    building: &Building,
+    b0_hat: Vector3<f64>,
+    z: f64,
+) {
     let mut vals = Vec::new();
     for c in &building.corridors {
         let (a, b) = (building.nodes[c.a], building.nodes[c.b]);
@@ -310,7 +316,13 @@ impl Field {
                 made += 1;
             }
             if params.calibrate_sigma {
-                calibrate(&mut features[first..], sigma, building, b0 / b0n, params.z_ref_m);
+                calibrate(
+                    &mut features[first..],
+                    sigma,
+                    building,
+                    b0 / b0n,
+                    params.z_ref_m,
+                );
             }
         }
         let offset = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.offset_sigma_ut;
@@ -680,12 +692,18 @@ mod tests {
     fn calibrated_features_have_the_target_sigma_along_the_corridors() {
         let mut rng = SimRng::seed_from_u64(4);
         let b = Building::generate("t", &BuildingParams::default(), &mut rng).unwrap();
-        let params = FieldParams { sigma_jitter_ut: 0.0, ..Default::default() };
+        let params = FieldParams {
+            sigma_jitter_ut: 0.0,
+            ..Default::default()
+        };
         let f = Field::new(&params, &b, &mut rng).unwrap();
         let bhat = f.earth_ut().normalize();
         let (coarse, fine) = f.features.split_at(params.coarse.count);
         for (set, target) in [(coarse, 5.0), (fine, 2.5)] {
-            let g = Field { features: set.to_vec(), ..f.clone() };
+            let g = Field {
+                features: set.to_vec(),
+                ..f.clone()
+            };
             let mut vals = Vec::new();
             for c in &b.corridors {
                 let (p, q) = (b.nodes[c.a], b.nodes[c.b]);
@@ -697,7 +715,10 @@ mod tests {
             }
             let m = vals.iter().sum::<f64>() / vals.len() as f64;
             let sd = (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
-            assert!((sd / target - 1.0).abs() < 0.05, "σ {sd} vs target {target}");
+            assert!(
+                (sd / target - 1.0).abs() < 0.05,
+                "σ {sd} vs target {target}"
+            );
         }
     }
 

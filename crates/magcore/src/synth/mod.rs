@@ -5,13 +5,19 @@
 //! simulated phone at 50 Hz. The physics and its numbers are in
 //! `docs/synthetic-data-physics.md`; [`write_magpie`] writes the result in MagPIE's layout.
 //!
-//! Presets (sizes measured with their default seeds; see [`Preset`]):
+//! Presets (measured with their default seeds, generator version 1):
 //!
-//! | preset | footprint | corridor network | walks | data |
-//! |---|---|---|---|---|
-//! | `sim-csl` | 40 x 25 m | about 160 m | 24 x 60-90 s | about 30 min, 2 km |
-//! | `sim-talbot` | 70 x 40 m | about 320 m | 28 x 60-90 s | about 35 min, 2.3 km |
-//! | `sim-loomis` | 110 x 60 m | about 620 m | 30 x 75-105 s | about 45 min, 3 km |
+//! | preset | footprint | corridor network | walks | data | steel dipoles | |B| mean / σ / 1/e length |
+//! |---|---|---|---|---|---|---|
+//! | `sim-csl` | 40 x 25 m | 175 m | 24 x 60-90 s | 29.9 min, 1.9 km | 177 | 53.3 / 4.8 µT / 3.3 m |
+//! | `sim-talbot` | 70 x 40 m | 316 m | 28 x 60-90 s | 34.9 min, 2.2 km | 847 | 49.5 / 6.4 µT / 3.3 m |
+//! | `sim-loomis` | 110 x 60 m | 592 m | 30 x 75-105 s | 44.4 min, 2.9 km | 1257 | 55.0 / 5.1 µT / 3.2 m |
+//!
+//! Generation takes about 1.5 s (`sim-csl`) to 3 s (`sim-loomis`) in release on 2 busy
+//! cores: walks run in parallel threads (each walk has its own RNG stream, so the result does
+//! not depend on the thread count), and the exact analytic field (512 features + the dipoles,
+//! 10-30 µs per point) is evaluated at 25 Hz along each walk and Catmull-Rom interpolated to
+//! 50 Hz ([`SynthConfig::field_eval_stride`], error below 0.01 µT).
 //!
 //! Each trace has `meta.dataset = "synth"`, `meta.building` = the config name,
 //! `meta.platform = "handheld"`, `meta.trial` = the walk index, 50 Hz, the true position
@@ -54,8 +60,8 @@ pub const GENERATOR_VERSION: u32 = 1;
 /// Output sample rate, Hz.
 pub const RATE_HZ: f64 = 50.0;
 
-/// The random generator used throughout the simulator.
-pub(crate) type SimRng = rand_pcg::Pcg64Mcg;
+/// The random generator used throughout the simulator (seeded with `seed_from_u64`).
+pub type SimRng = rand_pcg::Pcg64Mcg;
 
 /// A generated data set.
 #[derive(Debug, Clone)]

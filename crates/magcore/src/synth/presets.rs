@@ -110,6 +110,20 @@ impl Preset {
     }
 }
 
+impl std::fmt::Display for Preset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Preset {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Preset> {
+        Preset::from_name(s)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,6 +132,7 @@ mod tests {
     fn preset_names_round_trip_and_configs_validate() {
         for p in Preset::ALL {
             assert_eq!(Preset::from_name(p.name()).unwrap(), p);
+            assert_eq!(p.to_string().parse::<Preset>().unwrap(), p);
             let c = p.config();
             assert_eq!(c.name, p.name());
             c.validate().unwrap();

@@ -1,0 +1,560 @@
+//! Trajectory-level positioning on the ILC 2.0 floors and a synthetic building: PDR +
+//! magnetic map + walkable grid + particle filter, against the mean-position guess.
+//!
+//! ```text
+//! CARGO_TARGET_DIR=/work/tgt-pf cargo run --release -p magcore --example pf_ilc [ILC_ROOT] [PARTICLES]
+//! ```
+//! `ILC_ROOT` defaults to `../shared/data/ilc20` (from the workspace root) and `PARTICLES` to
+//! 10000. Per floor: 70% of traces (split seed 0) build the map, the walkable grid (training
+//! positions dilated by 3 m) and the PDR calibration (heading offset and step-length scale
+//! against the waypoint directions); every test trace is then localised from an unknown start.
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use magcore::floorplan::WalkableGrid;
+use magcore::gravity::{GravityConfig, estimate_up};
+use magcore::io::{ReadOptions, read};
+use magcore::magmap::{MagMap, MagMapConfig, map_features};
+use magcore::metrics::mean_position_guess;
+use magcore::particle::{OffsetPrior, ParticleConfig, TrajectoryMetrics, run, trajectory_metrics};
+use magcore::pdr::{PdrConfig, calibrate, detect_steps, wrap_pi};
+use magcore::split::Split;
+use magcore::synth::{Preset, generate};
+use magcore::trace::Trace;
+
+/// Pooled metrics over the test traces of one floor and one variant.
+#[derive(Default)]
+struct Pool {
+    n: usize,
+    sum: f64,
+    fix_n: usize,
+    fix_sum: f64,
+    cov_n: usize,
+    cov_sum: f64,
+    ttff: Vec<f64>,
+    traces: usize,
+}
+
+impl Pool {
+    fn add(&mut self, m: &TrajectoryMetrics) {
+        self.traces += 1;
+        self.n += m.samples;
+        self.sum += m.mean_m * m.samples as f64;
+        if let (Some(t), Some(a)) = (m.ttff_s, m.after_fix_mean_m) {
+            self.ttff.push(t);
+            self.fix_n += m.after_fix_samples;
+            self.fix_sum += a * m.after_fix_samples as f64;
+        }
+        if let Some(c) = m.covered_mean_m {
+            self.cov_n += m.covered_samples;
+            self.cov_sum += c * m.covered_samples as f64;
+        }
+    }
+    fn mean(&self) -> f64 {
+        self.sum / self.n.max(1) as f64
+    }
+    fn fix(&self) -> f64 {
+        self.fix_sum / self.fix_n.max(1) as f64
+    }
+    fn cov(&self) -> f64 {
+        self.cov_sum / self.cov_n.max(1) as f64
+    }
+    fn ttff_median(&self) -> Option<f64> {
+        let mut t = self.ttff.clone();
+        t.sort_by(f64::total_cmp);
+        t.get(t.len() / 2).copied()
+    }
+}
+
+struct Prepared {
+    up: Vec<nalgebra::Vector3<f64>>,
+    feats: Vec<Vec<f64>>,
+}
+
+fn prepare(t: &Trace) -> magcore::Result<Prepared> {
+    let up = estimate_up(&GravityConfig::default(), t)?;
+    let feats = map_features(t, &up)?
+        .into_iter()
+        .map(|f| f.to_vec())
+        .collect();
+    Ok(Prepared { up, feats })
+}
+
+fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<()> {
+    let t_start = Instant::now();
+    let split = Split::by_fraction(traces.len(), 0.7, 0.0, 0)?;
+    let prepared: Vec<Prepared> = traces.iter().map(prepare).collect::<magcore::Result<_>>()?;
+    let train: Vec<&Trace> = split.train.iter().map(|&i| &traces[i]).collect();
+    let pdr_cfg = PdrConfig::default();
+    let cal = calibrate(&pdr_cfg, &train)?;
+    let t_map = Instant::now();
+    let ups: Vec<Vec<nalgebra::Vector3<f64>>> = split
+        .train
+        .iter()
+        .map(|&i| prepared[i].up.clone())
+        .collect();
+    let map_cfg = MagMapConfig {
+        bandwidth_m: env_f64("PF_BW", 1.0),
+        ..MagMapConfig::default()
+    };
+    let map = MagMap::from_traces(&map_cfg, &train, &ups)?;
+    let map_s = t_map.elapsed().as_secs_f64();
+    let train_pos: Vec<[f64; 2]> = train.iter().flat_map(|t| t.pos_m.iter().copied()).collect();
+    let walk = WalkableGrid::from_positions(&train_pos, 0.5, env_f64("PF_RADIUS", 3.0))?;
+    let cover = WalkableGrid::from_positions(&train_pos, 0.25, 3.0)?;
+    println!(
+        "\n## {name}: {} traces ({} train / {} test), {:.0} train samples; map {}x{} cells built in {:.3} s; walkable {:.0} m²",
+        traces.len(),
+        split.train.len(),
+        split.test.len(),
+        train_pos.len(),
+        map.nx,
+        map.ny,
+        map_s,
+        walk.area_m2()
+    );
+    println!(
+        "PDR calibration on training traces: heading offset {:.1}° (spread over traces {:.1}°), step-length scale {:.3}",
+        cal.offset_rad.to_degrees(),
+        cal.spread_rad.to_degrees(),
+        cal.length_scale
+    );
+    // Diagnostics: how well does the map predict test features at the true positions?
+    let (mut r2, mut r2_cov, mut n_all, mut n_cov) = ([0.0; 2], [0.0; 2], 0usize, 0usize);
+    let mut test_truth = Vec::new();
+    for &i in &split.test {
+        let t = &traces[i];
+        for (p, f) in t.pos_m.iter().zip(&prepared[i].feats) {
+            let covered = cover.is_walkable(p[0], p[1]);
+            for c in 0..2 {
+                let (m, _) = map.predict(p[0], p[1], c);
+                r2[c] += (f[c] - m).powi(2);
+                if covered {
+                    r2_cov[c] += (f[c] - m).powi(2);
+                }
+            }
+            n_all += 1;
+            n_cov += usize::from(covered);
+        }
+        test_truth.extend(t.pos_m.iter().copied());
+    }
+    let sd = |c: usize| map.prior_var[c].sqrt();
+    println!(
+        "test samples {} of which covered (within 3 m of training) {:.1}%; map residual at true position: Mn rms {:.2} µT (covered {:.2}), Mg rms {:.2} µT (covered {:.2}); field sd Mn {:.2}, Mg {:.2} µT",
+        n_all,
+        100.0 * n_cov as f64 / n_all.max(1) as f64,
+        (r2[0] / n_all.max(1) as f64).sqrt(),
+        (r2_cov[0] / n_cov.max(1) as f64).sqrt(),
+        (r2[1] / n_all.max(1) as f64).sqrt(),
+        (r2_cov[1] / n_cov.max(1) as f64).sqrt(),
+        sd(0),
+        sd(1)
+    );
+    // Where the map is dense (kernel weight > 10 samples, i.e. a training trace within ~1 m):
+    // residual rms, per-trace mean residual (bias) and the rms once that bias is removed.
+    let (mut d2, mut d2_unb, mut dn) = ([0.0; 2], [0.0; 2], 0usize);
+    let mut d2_hdg = [0.0; 2];
+    let mut biases: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for &i in &split.test {
+        let t = &traces[i];
+        let hd = magcore::pdr::headings(&pdr_cfg, t)?;
+        let (res, hs): (Vec<[f64; 2]>, Vec<f64>) = t
+            .pos_m
+            .iter()
+            .zip(&prepared[i].feats)
+            .zip(&hd)
+            .filter(|((p, _), _)| map.weight_at(p[0], p[1]) > 10.0)
+            .map(|((p, f), h)| {
+                (
+                    [
+                        f[0] - map.predict(p[0], p[1], 0).0,
+                        f[1] - map.predict(p[0], p[1], 1).0,
+                    ],
+                    *h,
+                )
+            })
+            .unzip();
+        if res.len() < 100 {
+            continue;
+        }
+        // Heading-dependent bias (a residual hard iron): least squares on [1, cos h, sin h].
+        for c in 0..2 {
+            let mut ata = nalgebra::Matrix3::<f64>::zeros();
+            let mut atb = nalgebra::Vector3::<f64>::zeros();
+            for (r, h) in res.iter().zip(&hs) {
+                let a = nalgebra::Vector3::new(1.0, h.cos(), h.sin());
+                ata += a * a.transpose();
+                atb += a * r[c];
+            }
+            if let Some(x) = ata.try_inverse().map(|m| m * atb) {
+                d2_hdg[c] += res
+                    .iter()
+                    .zip(&hs)
+                    .map(|(r, h)| (r[c] - x[0] - x[1] * h.cos() - x[2] * h.sin()).powi(2))
+                    .sum::<f64>();
+            }
+        }
+        for c in 0..2 {
+            let b = res.iter().map(|r| r[c]).sum::<f64>() / res.len() as f64;
+            biases[c].push(b.abs());
+            d2[c] += res.iter().map(|r| r[c] * r[c]).sum::<f64>();
+            d2_unb[c] += res.iter().map(|r| (r[c] - b).powi(2)).sum::<f64>();
+        }
+        dn += res.len();
+    }
+    for b in biases.iter_mut() {
+        b.sort_by(f64::total_cmp);
+    }
+    let rms = |x: f64| (x / dn.max(1) as f64).sqrt();
+    println!(
+        "dense-map test samples {dn} ({} traces): residual Mn {:.2} / Mg {:.2} µT rms; median |per-trace bias| Mn {:.2} / Mg {:.2} µT; without the bias Mn {:.2} / Mg {:.2} µT",
+        biases[0].len(),
+        rms(d2[0]),
+        rms(d2[1]),
+        biases[0]
+            .get(biases[0].len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN),
+        biases[1]
+            .get(biases[1].len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN),
+        rms(d2_unb[0]),
+        rms(d2_unb[1]),
+    );
+    println!(
+        "  ... without a per-trace heading-dependent bias (a + b cos h + c sin h) Mn {:.2} / Mg {:.2} µT",
+        rms(d2_hdg[0]),
+        rms(d2_hdg[1])
+    );
+    // Dead reckoning from the true start with the learned offset and scale.
+    let mut dr = Pool::default();
+    let mut dr_oracle = Pool::default();
+    for &i in &split.test {
+        let t = &traces[i];
+        let steps = detect_steps(&pdr_cfg, t)?;
+        let oracle = magcore::pdr::trace_offset(&steps, t);
+        for (pool, off, scale) in [
+            (&mut dr, cal.offset_rad, cal.length_scale),
+            (
+                &mut dr_oracle,
+                oracle.map_or(cal.offset_rad, |o| o.0),
+                oracle.map_or(cal.length_scale, |o| o.2 / o.3.max(1e-9)),
+            ),
+        ] {
+            let mut p = t.pos_m[0];
+            let mut est = vec![p; t.len()];
+            let mut k = 0;
+            for (j, e) in est.iter_mut().enumerate() {
+                while k < steps.len() && steps[k].index <= j {
+                    let h = steps[k].heading_rad + off;
+                    p = [
+                        p[0] + scale * steps[k].length_m * h.cos(),
+                        p[1] + scale * steps[k].length_m * h.sin(),
+                    ];
+                    k += 1;
+                }
+                *e = p;
+            }
+            pool.add(&trajectory_metrics(&t.t_s, &est, &t.pos_m, None, 5.0, 5.0)?);
+        }
+    }
+    println!(
+        "dead reckoning from the true start: learned offset/scale {:.2} m, per-trace oracle offset/scale {:.2} m",
+        dr.mean(),
+        dr_oracle.mean()
+    );
+    if std::env::var("PF_QUICK").is_err() {
+        field_structure(traces, &prepared, &pdr_cfg);
+        time_shift_scan(traces, &prepared, &split)?;
+    }
+    let guess = mean_position_guess(&train_pos, &test_truth)?;
+    let noise = env_f64("PF_NOISE", 1.0);
+    let base = ParticleConfig {
+        n_particles: particles,
+        length_scale: cal.length_scale,
+        likelihood_power: env_f64("PF_LP", 0.5),
+        offmap_penalty: env_f64("PF_PENALTY", 0.01),
+        noise: vec![noise, noise],
+        ..ParticleConfig::default()
+    };
+    let mut variants: Vec<(&str, ParticleConfig)> = vec![
+        (
+            "learned offset",
+            ParticleConfig {
+                offset_prior: OffsetPrior::Normal {
+                    mean_rad: cal.offset_rad,
+                    sd_rad: cal.spread_rad.max(0.1),
+                },
+                ..base.clone()
+            },
+        ),
+        (
+            "learned offset + bias",
+            ParticleConfig {
+                offset_prior: OffsetPrior::Normal {
+                    mean_rad: cal.offset_rad,
+                    sd_rad: cal.spread_rad.max(0.1),
+                },
+                bias_sd: vec![2.0, 2.0],
+                ..base.clone()
+            },
+        ),
+        ("uniform offset", base.clone()),
+        (
+            "tracking: true start ±2 m, learned offset",
+            ParticleConfig {
+                offset_prior: OffsetPrior::Normal {
+                    mean_rad: cal.offset_rad,
+                    sd_rad: cal.spread_rad.max(0.1),
+                },
+                start: Some([0.0, 0.0, 2.0]),
+                ..base.clone()
+            },
+        ),
+    ];
+    if std::env::var("PF_QUICK").is_ok() {
+        variants.truncate(1);
+    }
+    println!(
+        "\n| {name} | online overall m | online after fix m | online covered m | smoothed overall m | smoothed covered m | converged | median TTFF s | offset err ° |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| mean-position guess | {:.2} | | | | | | | |", guess.mae_m);
+    for (vname, cfg) in &variants {
+        let (mut on, mut sm) = (Pool::default(), Pool::default());
+        let mut off_err = Vec::new();
+        for (k, &i) in split.test.iter().enumerate() {
+            let t = &traces[i];
+            let steps = detect_steps(&pdr_cfg, t)?;
+            let cfg = ParticleConfig {
+                seed: k as u64,
+                start: cfg.start.map(|s| [t.pos_m[0][0], t.pos_m[0][1], s[2]]),
+                ..cfg.clone()
+            };
+            let out = run(&cfg, &map, &walk, &steps, &prepared[i].feats, None)?;
+            let covered: Vec<bool> = t
+                .pos_m
+                .iter()
+                .map(|p| cover.is_walkable(p[0], p[1]))
+                .collect();
+            on.add(&trajectory_metrics(
+                &t.t_s,
+                &out.online_m,
+                &t.pos_m,
+                Some(&covered),
+                5.0,
+                5.0,
+            )?);
+            sm.add(&trajectory_metrics(
+                &t.t_s,
+                &out.smoothed_m,
+                &t.pos_m,
+                Some(&covered),
+                5.0,
+                5.0,
+            )?);
+            if let Some((true_off, _, _, _)) = magcore::pdr::trace_offset(&steps, t) {
+                off_err.push(wrap_pi(out.offset_rad - true_off).abs().to_degrees());
+            }
+        }
+        off_err.sort_by(f64::total_cmp);
+        println!(
+            "| PF {vname} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {}/{} | {} | {:.1} |",
+            on.mean(),
+            on.fix(),
+            on.cov(),
+            sm.mean(),
+            sm.cov(),
+            on.ttff.len(),
+            on.traces,
+            on.ttff_median()
+                .map_or("-".to_string(), |t| format!("{t:.1}")),
+            off_err.get(off_err.len() / 2).copied().unwrap_or(f64::NAN),
+        );
+    }
+    println!("({name}: {:.1} s)", t_start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Semivariance `E[(Mn_a − Mn_b)²] / 2` of pairs of samples by ground-truth distance: within
+/// one trace (lags up to 4 s, where relative positions are good) and across traces (same or
+/// opposite walking direction). Prints one line per distance bin.
+fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: &PdrConfig) {
+    const BINS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
+    let bin = |d: f64| BINS.iter().position(|&b| d < b);
+    let mut within = [(0.0, 0usize); 6];
+    let mut same = [(0.0, 0usize); 6];
+    let mut opp = [(0.0, 0usize); 6];
+    // Subsample every 5th sample, with its heading from the step model.
+    let mut pts: Vec<(usize, [f64; 2], f64, f64)> = Vec::new();
+    let mut near_time = [(0.0, 0usize); 3]; // cross-trace pairs < 1 m: same hour, same day, other days
+    for (ti, (t, p)) in traces.iter().zip(prepared).enumerate() {
+        let h = magcore::pdr::headings(pdr_cfg, t).unwrap_or_else(|_| vec![0.0; t.len()]);
+        for i in (0..t.len()).step_by(5) {
+            pts.push((ti, t.pos_m[i], h[i], p.feats[i][0]));
+            for j in (i + 5..t.len().min(i + 200)).step_by(5) {
+                let d = (t.pos_m[i][0] - t.pos_m[j][0]).hypot(t.pos_m[i][1] - t.pos_m[j][1]);
+                if let Some(b) = bin(d) {
+                    within[b].0 += 0.5 * (p.feats[i][0] - p.feats[j][0]).powi(2);
+                    within[b].1 += 1;
+                }
+            }
+        }
+    }
+    // Cross-trace pairs through a 8 m hash grid.
+    let mut cells: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
+    for (k, q) in pts.iter().enumerate() {
+        cells
+            .entry(((q.1[0] / 8.0).floor() as i64, (q.1[1] / 8.0).floor() as i64))
+            .or_default()
+            .push(k);
+    }
+    for (k, a) in pts.iter().enumerate() {
+        let (cx, cy) = ((a.1[0] / 8.0).floor() as i64, (a.1[1] / 8.0).floor() as i64);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let Some(list) = cells.get(&(cx + dx, cy + dy)) else {
+                    continue;
+                };
+                for &m in list {
+                    let b = &pts[m];
+                    if m <= k || b.0 == a.0 {
+                        continue;
+                    }
+                    let d = (a.1[0] - b.1[0]).hypot(a.1[1] - b.1[1]);
+                    let Some(bi) = bin(d) else { continue };
+                    let dh = wrap_pi(a.2 - b.2).abs();
+                    if d < 1.0 {
+                        let dt = match (traces[a.0].meta.t0_unix_s, traces[b.0].meta.t0_unix_s) {
+                            (Some(x), Some(y)) => (x - y).abs(),
+                            _ => f64::INFINITY,
+                        };
+                        let slot = if dt < 3600.0 {
+                            0
+                        } else if dt < 86400.0 {
+                            1
+                        } else {
+                            2
+                        };
+                        near_time[slot].0 += 0.5 * (a.3 - b.3).powi(2);
+                        near_time[slot].1 += 1;
+                    }
+                    let sv = 0.5 * (a.3 - b.3).powi(2);
+                    if dh < std::f64::consts::FRAC_PI_4 {
+                        same[bi].0 += sv;
+                        same[bi].1 += 1;
+                    } else if dh > 3.0 * std::f64::consts::FRAC_PI_4 {
+                        opp[bi].0 += sv;
+                        opp[bi].1 += 1;
+                    }
+                }
+            }
+        }
+    }
+    let f = |x: (f64, usize)| {
+        if x.1 == 0 {
+            "-".to_string()
+        } else {
+            format!("{:.1} (n={})", x.0 / x.1 as f64, x.1)
+        }
+    };
+    println!(
+        "Mn semivariance µT² of cross-trace pairs < 1 m apart, recorded within 1 h {}, within a day {}, days apart {}",
+        f(near_time[0]),
+        f(near_time[1]),
+        f(near_time[2])
+    );
+    println!("Mn semivariance µT² by ground-truth distance (all traces):");
+    let mut lo = 0.0;
+    for (b, hi) in BINS.iter().enumerate() {
+        println!(
+            "  [{lo:.2}, {hi:.2}) m: within-trace {}, cross-trace same direction {}, opposite direction {}",
+            f(within[b]),
+            f(same[b]),
+            f(opp[b])
+        );
+        lo = *hi;
+    }
+}
+
+/// Map residual on the dense part of the test traces when every ground-truth track is
+/// shifted in time by δ (positions taken δ later): a lag between the waypoints and the
+/// sensor clock shows as a minimum away from 0.
+fn time_shift_scan(traces: &[Trace], prepared: &[Prepared], split: &Split) -> magcore::Result<()> {
+    let mut line = String::from(
+        "map residual (dense test samples) Mn/Mg µT rms vs ground-truth time shift δ:",
+    );
+    for delta in [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0] {
+        let shifted = |t: &Trace| -> Vec<[f64; 2]> {
+            let k = (delta * t.rate_hz) as isize;
+            let n = t.len() as isize;
+            (0..n)
+                .map(|i| t.pos_m[(i + k).clamp(0, n - 1) as usize])
+                .collect()
+        };
+        let mut pos = Vec::new();
+        let mut vals = Vec::new();
+        for &i in &split.train {
+            pos.extend(shifted(&traces[i]));
+            vals.extend(prepared[i].feats.iter().cloned());
+        }
+        let map = MagMap::build(&MagMapConfig::default(), &pos, &vals, 2)?;
+        let (mut r, mut n) = ([0.0; 2], 0usize);
+        for &i in &split.test {
+            for (p, f) in shifted(&traces[i]).iter().zip(&prepared[i].feats) {
+                if map.weight_at(p[0], p[1]) > 10.0 {
+                    for c in 0..2 {
+                        r[c] += (f[c] - map.predict(p[0], p[1], c).0).powi(2);
+                    }
+                    n += 1;
+                }
+            }
+        }
+        let n = n.max(1) as f64;
+        line += &format!(
+            " δ={delta:+.1}s: {:.2}/{:.2};",
+            (r[0] / n).sqrt(),
+            (r[1] / n).sqrt()
+        );
+    }
+    println!("{line}");
+    Ok(())
+}
+
+/// A numeric setting from the environment (for parameter studies), else `default`.
+fn env_f64(key: &str, default: f64) -> f64 {
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let root = args.get(1).map_or_else(
+        || {
+            let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+            here.join("../../../shared/data/ilc20")
+        },
+        PathBuf::from,
+    );
+    let particles: usize = match args.get(2) {
+        Some(s) => s.parse()?,
+        None => 10_000,
+    };
+    println!(
+        "particles {particles}; fix = error < 5 m for 5 s; covered = within 3 m of a training position"
+    );
+    if std::env::var("PF_QUICK").is_err() {
+        let preset = Preset::SimCsl;
+        let data = generate(&preset.config(), preset.default_seed())?;
+        evaluate(preset.name(), &data.traces, particles)?;
+    }
+    for floor in ["site1/B1", "site2/B1", "site2/F6"] {
+        let dir = root.join(floor).join("path_data_files");
+        let ds = read(&dir, &ReadOptions::default())?;
+        evaluate(&format!("ilc {floor}"), &ds.traces, particles)?;
+    }
+    Ok(())
+}
