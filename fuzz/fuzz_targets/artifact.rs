@@ -35,7 +35,10 @@ fn split(data: &[u8]) -> Vec<&[u8]> {
 fuzz_target!(|data: &[u8]| {
     let d = dir();
     let parts = split(data);
-    for (i, name) in [WEIGHTS_FILE, CONFIG_FILE, META_FILE].into_iter().enumerate() {
+    for (i, name) in [WEIGHTS_FILE, CONFIG_FILE, META_FILE]
+        .into_iter()
+        .enumerate()
+    {
         let p = d.join(name);
         let _ = std::fs::remove_file(&p);
         let Some(bytes) = parts.get(i) else { continue };

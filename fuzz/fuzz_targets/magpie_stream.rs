@@ -10,9 +10,17 @@ use magcore::io::{ReadOptions, ReadReport};
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     let mut report = ReadReport::default();
-    for kind in [StreamKind::Accel, StreamKind::Gyro, StreamKind::Mag, StreamKind::Gt] {
+    for kind in [
+        StreamKind::Accel,
+        StreamKind::Gyro,
+        StreamKind::Mag,
+        StreamKind::Gt,
+    ] {
         if let Ok(s) = parse_stream(&text, Path::new("Output_x1.txt"), kind, &mut report) {
-            assert!(s.t.windows(2).all(|w| w[0] < w[1]), "timestamps not increasing");
+            assert!(
+                s.t.windows(2).all(|w| w[0] < w[1]),
+                "timestamps not increasing"
+            );
             assert_eq!(s.values.len(), s.t.len() * s.width);
         }
     }
@@ -24,7 +32,12 @@ fuzz_target!(|data: &[u8]| {
         vec![&text; 4]
     };
     if let [a, g, m, t] = parts[..] {
-        if let Ok(ds) = parse_trial_str(Path::new("csl/handheld"), 1, [a, g, m, t], &ReadOptions::default()) {
+        if let Ok(ds) = parse_trial_str(
+            Path::new("csl/handheld"),
+            1,
+            [a, g, m, t],
+            &ReadOptions::default(),
+        ) {
             for t in &ds.traces {
                 assert!(t.validate().is_ok(), "reader returned an invalid trace");
             }

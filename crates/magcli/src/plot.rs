@@ -177,7 +177,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
         .y_label_area_size(45)
         .build_cartesian_2d(0.0..1.0, lo..hi)
         .map_err(|e| anyhow!("{e:?}"))?;
-    cb.configure_mesh().disable_mesh().disable_x_axis().y_desc("µT").draw().map_err(|e| anyhow!("{e:?}"))?;
+    cb.configure_mesh().disable_mesh().disable_x_axis().y_desc("µT").label_style(("sans-serif", 14)).draw().map_err(|e| anyhow!("{e:?}"))?;
     cb.draw_series((0..steps).map(|s| {
         let a = lo + (hi - lo) * s as f64 / steps as f64;
         let b2 = lo + (hi - lo) * (s + 1) as f64 / steps as f64;

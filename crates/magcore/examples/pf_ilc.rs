@@ -8,6 +8,13 @@
 //! 10000. Per floor: 70% of traces (split seed 0) build the map, the walkable grid (training
 //! positions dilated by 3 m) and the PDR calibration (heading offset and step-length scale
 //! against the waypoint directions); every test trace is then localised from an unknown start.
+//! Diagnostics printed per floor: coverage, the map's residual at the true positions (also
+//! without a per-trace bias), dead reckoning from the true start, the field's semivariance
+//! within and across traces by ground-truth distance, and a ground-truth time-shift scan.
+//!
+//! Parameter studies (environment): `PF_QUICK=1` (ILC only, one variant, no diagnostics),
+//! `PF_LP` (likelihood power, 0.5), `PF_BW` (map bandwidth m, 1), `PF_NOISE` (µT, 1),
+//! `PF_RADIUS` (walkable dilation m, 3), `PF_PENALTY` (off-map weight factor, 0.01).
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

@@ -3,7 +3,45 @@
 //! Readers turn recordings into [`Trace`]s on a uniform clock; [`gravity`] estimates the up
 //! direction from the accelerometer; [`features`] computes the raw `(Mx, My, Mz)` or the
 //! rotation-invariant `(Mn, Mg)` input; [`rotation`] rotates data as the paper's experiments
-//! do; [`window`] cuts traces into network windows; [`metrics`] scores positions.
+//! do; [`window`] cuts traces into network windows; [`metrics`] scores positions;
+//! [`synth`] simulates buildings and hand-held walks.
+//!
+//! From text to network windows, with the rotation invariance the paper relies on:
+//!
+//! ```
+//! use magcore::io::{csv, ReadOptions};
+//! use magcore::pipeline::Pipeline;
+//! use magcore::rotation::RotationSpec;
+//! use magcore::{FeatureSet, WindowConfig};
+//!
+//! // Ten seconds of a phone walking east along y = 0 (t, magnetometer µT, accelerometer
+//! // m/s², position m), as a plain CSV.
+//! let mut text = String::from("t,mx,my,mz,ax,ay,az,x,y\n");
+//! for i in 0..500 {
+//!     let t = i as f64 / 50.0;
+//!     let wobble = (t * 11.0).sin() * 0.3;
+//!     text += &format!("{t},{},{},-45,{wobble},0.2,9.8,{},0\n", 20.0 + (t * 2.0).sin() * 5.0, 3.0 + wobble, t);
+//! }
+//! let ds = csv::parse_str(&text, "walk.csv".as_ref(), &ReadOptions::default())?;
+//! let trace = &ds.traces[0];
+//!
+//! // Gravity once per trace, then the invariant features (|M|, M·ĝ).
+//! let pipeline = Pipeline { features: FeatureSet::Inv, ..Pipeline::default() };
+//! let prepared = pipeline.prepare(trace)?;
+//! let plain = pipeline.features(&prepared, &RotationSpec::None, 0)?;
+//! // The paper's random rotation (σ = 30° per axis, redrawn every second) changes nothing.
+//! let rotated = pipeline.features(&prepared, &"random:30".parse()?, 7)?;
+//! for (a, b) in plain.data.iter().zip(&rotated.data) {
+//!     assert!((a - b).abs() < 1e-3);
+//! }
+//!
+//! // 200-sample windows every 50 samples; the target is the position at the last sample.
+//! let set = pipeline.sequences(&[prepared], &RotationSpec::None, 0)?;
+//! let windows = set.windows(WindowConfig { len: 200, stride: 50 }, None);
+//! assert_eq!(windows.len(), (500 - 200) / 50 + 1);
+//! assert!((set.targets(&windows)[0][0] - 199.0 / 50.0).abs() < 1e-9);
+//! # Ok::<(), magcore::Error>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod cache;

@@ -168,15 +168,15 @@ impl ParticleConfig {
                 "ess_fraction in [0, 1], reinit_fraction in [0, 1)".into(),
             );
         }
-        if let Some(st) = self.start {
-            if !(st.iter().all(|v| v.is_finite()) && st[2] >= 0.0) {
-                return bad("start", format!("{st:?} must be finite with sd >= 0"));
-            }
+        if let Some(st) = self.start
+            && !(st.iter().all(|v| v.is_finite()) && st[2] >= 0.0)
+        {
+            return bad("start", format!("{st:?} must be finite with sd >= 0"));
         }
-        if let OffsetPrior::Normal { mean_rad, sd_rad } = self.offset_prior {
-            if !(mean_rad.is_finite() && sd_rad.is_finite() && sd_rad >= 0.0) {
-                return bad("offset_prior", format!("mean {mean_rad}, sd {sd_rad}"));
-            }
+        if let OffsetPrior::Normal { mean_rad, sd_rad } = self.offset_prior
+            && !(mean_rad.is_finite() && sd_rad.is_finite() && sd_rad >= 0.0)
+        {
+            return bad("offset_prior", format!("mean {mean_rad}, sd {sd_rad}"));
         }
         Ok(())
     }
@@ -411,10 +411,10 @@ pub fn run(
                 ll += log_pen;
             }
             let (mx, my) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-            for c in 0..ch {
+            for (c, o) in obs.iter().enumerate() {
                 let (m, v) = map.predict(mx, my, c);
                 let var = v + cfg.noise[c] * cfg.noise[c];
-                let r = obs[c] - p.bias[c][i] - m;
+                let r = o - p.bias[c][i] - m;
                 ll += lp * (-0.5 * (r * r / var).min(rz2) - 0.5 * var.ln());
             }
             for f in &fixes {
@@ -709,6 +709,29 @@ mod tests {
         let a = trajectory_metrics(&t, &with.online_m, &pos, None, 5.0, 5.0).unwrap();
         let b = trajectory_metrics(&t, &without.online_m, &pos, None, 5.0, 5.0).unwrap();
         assert!(a.mean_m < 3.0 && a.mean_m < 0.5 * b.mean_m, "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn known_start_tracks_dead_reckoning_on_a_flat_map() {
+        let train = corridors();
+        let vals: Vec<Vec<f64>> = train.iter().map(|_| vec![45.0, -40.0]).collect();
+        let map = MagMap::build(&MagMapConfig::default(), &train, &vals, 2).unwrap();
+        let grid = WalkableGrid::from_positions(&train, 0.5, 1.5).unwrap();
+        let (steps, pos, _) = walk();
+        let feats = vec![vec![45.0, -40.0]; pos.len()];
+        let cfg = ParticleConfig {
+            n_particles: 2000,
+            start: Some([pos[0][0], pos[0][1], 0.5]),
+            offset_prior: OffsetPrior::Normal {
+                mean_rad: 1.0,
+                sd_rad: 0.05,
+            },
+            ..ParticleConfig::default()
+        };
+        let out = run(&cfg, &map, &grid, &steps, &feats, None).unwrap();
+        let t: Vec<f64> = (0..pos.len()).map(|i| i as f64 / 50.0).collect();
+        let m = trajectory_metrics(&t, &out.online_m, &pos, None, 5.0, 5.0).unwrap();
+        assert!(m.mean_m < 2.0 && m.ttff_s == Some(0.0), "{m:?}");
     }
 
     #[test]

@@ -130,7 +130,7 @@ impl PdrConfig {
         if !(self.threshold_sd >= 0.0 && self.threshold_min_ms2 >= 0.0) {
             return bad("threshold_sd", "thresholds must be >= 0".into());
         }
-        if !(self.threshold_window_s > 0.0) {
+        if self.threshold_window_s.is_nan() || self.threshold_window_s <= 0.0 {
             return bad("threshold_window_s", "must be positive".into());
         }
         match self.step_length {
@@ -440,7 +440,11 @@ mod tests {
                 let cadence = steps.len() as f64 / (t.duration_s() - 1.75);
                 assert!((1.7..2.05).contains(&cadence), "cadence {cadence}");
                 let pdr: f64 = steps.iter().map(|s| s.length_m).sum();
-                assert!((pdr / t.distance_m() - 1.0).abs() < 0.4, "{pdr} {}", t.distance_m());
+                assert!(
+                    (pdr / t.distance_m() - 1.0).abs() < 0.4,
+                    "{pdr} {}",
+                    t.distance_m()
+                );
                 pdr_sum += pdr;
                 truth_sum += t.distance_m();
             }

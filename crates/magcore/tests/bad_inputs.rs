@@ -5,6 +5,7 @@
 //! warnings and traces). No case may panic: each runs under `catch_unwind`.
 //!
 //! The table is [`cases`]; a failing run lists every case that went wrong.
+#![allow(clippy::unwrap_used)] // fixtures built here may panic; the code under test may not
 use std::collections::BTreeMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
@@ -417,7 +418,11 @@ fn magpie_cases() -> Vec<Case> {
             files: trial_files(3, bytes4(magpie_texts()), Some("gt")),
             read: "",
             via: Via::Read(Format::Magpie),
-            expect: err(&["no complete MagPIE trial", "trial 3", "lacks Output_{gt}3.txt"]),
+            expect: err(&[
+                "no complete MagPIE trial",
+                "trial 3",
+                "lacks Output_{gt}3.txt",
+            ]),
         },
         Case {
             name: "magpie_second_trial_missing_accel",
@@ -514,7 +519,10 @@ fn magpie_cases() -> Vec<Case> {
             // rows 91..100 repeated after row 100: rows 91..99 go back in time, the repeat
             // of row 100 is an exact duplicate of the row before it
             repaired(
-                &[("duplicate_rows_dropped", 1), ("non_increasing_timestamps_dropped", 9)],
+                &[
+                    ("duplicate_rows_dropped", 1),
+                    ("non_increasing_timestamps_dropped", 9),
+                ],
                 2,
                 1,
             ),
@@ -555,7 +563,11 @@ fn magpie_cases() -> Vec<Case> {
             "magpie_time_step_fits_no_unit",
             2,
             // a step of 0.6 is too long for seconds and too short for milliseconds
-            |t| map_lines(t, |i, l| format!("{:.1} {}", i as f64 * 0.6, l.split_once(' ').unwrap().1)),
+            |t| {
+                map_lines(t, |i, l| {
+                    format!("{:.1} {}", i as f64 * 0.6, l.split_once(' ').unwrap().1)
+                })
+            },
             err(&["Output_mag3.txt", "median time step", "fits no unit"]),
         ),
         magpie_case(
@@ -568,7 +580,11 @@ fn magpie_cases() -> Vec<Case> {
                         .enumerate()
                         .map(|(c, x)| {
                             let f: f64 = x.parse().unwrap();
-                            if (1..=3).contains(&c) { format!("{}", f * 100.0) } else { x.into() }
+                            if (1..=3).contains(&c) {
+                                format!("{}", f * 100.0)
+                            } else {
+                                x.into()
+                            }
                         })
                         .collect();
                     v.join(" ")
@@ -586,7 +602,11 @@ fn magpie_cases() -> Vec<Case> {
             "magpie_text_mid_file",
             2,
             |t| b(insert_line(t, 500, "end of part 1")),
-            err(&["Output_mag3.txt:500:", "numbers separated by spaces, tabs, commas or semicolons", "end of part 1"]),
+            err(&[
+                "Output_mag3.txt:500:",
+                "numbers separated by spaces, tabs, commas or semicolons",
+                "end of part 1",
+            ]),
         ),
         magpie_case(
             "magpie_mixed_separators",
@@ -657,12 +677,18 @@ fn ilc_text() -> String {
         let t = 1_000_010 + k * 20;
         let x = 20.0 + k as f64 * 0.05;
         s.push_str(&format!("{t}\tTYPE_ACCELEROMETER\t0.1\t0.2\t9.8\t3\n"));
-        s.push_str(&format!("{t}\tTYPE_MAGNETIC_FIELD\t{x:.2}\t-30.0\t-40.0\t3\n"));
+        s.push_str(&format!(
+            "{t}\tTYPE_MAGNETIC_FIELD\t{x:.2}\t-30.0\t-40.0\t3\n"
+        ));
         s.push_str(&format!("{t}\tTYPE_GYROSCOPE\t0.0\t0.0\t0.01\t3\n"));
         s.push_str(&format!("{t}\tTYPE_ROTATION_VECTOR\t0.0\t0.0\t0.1\t3\n"));
     }
     for k in 1..=4 {
-        s.push_str(&format!("{}\tTYPE_WAYPOINT\t{k}.0\t{}.0\n", 1_000_000 + k * 1000, 2 * k));
+        s.push_str(&format!(
+            "{}\tTYPE_WAYPOINT\t{k}.0\t{}.0\n",
+            1_000_000 + k * 1000,
+            2 * k
+        ));
     }
     s
 }
@@ -714,7 +740,11 @@ fn ilc_cases() -> Vec<Case> {
         },
         ilc_case(
             "ilc_row_cut_mid_number",
-            cut_after(&ok, ilc_line(50, 1) - 1, "1001010\tTYPE_MAGNETIC_FIELD\t22.50\t-3"),
+            cut_after(
+                &ok,
+                ilc_line(50, 1) - 1,
+                "1001010\tTYPE_MAGNETIC_FIELD\t22.50\t-3",
+            ),
             err(&[&at(50, 1), "3 values (x, y, z)"]),
         ),
         ilc_case(
@@ -798,7 +828,13 @@ fn ilc_cases() -> Vec<Case> {
             {
                 let l: Vec<String> = lines(&ok)
                     .into_iter()
-                    .map(|l| if l.starts_with('#') { l } else { l.replace('\t', " ") })
+                    .map(|l| {
+                        if l.starts_with('#') {
+                            l
+                        } else {
+                            l.replace('\t', " ")
+                        }
+                    })
                     .collect();
                 join(&l)
             },
@@ -819,11 +855,7 @@ fn ilc_cases() -> Vec<Case> {
             insert_byte(&ok, ilc_line(41, 2), 24, 0xfe),
             err(&[&at(41, 2), "a number in column"]),
         ),
-        ilc_case(
-            "ilc_binary_garbage",
-            garbage(4096, 3),
-            err(&[ILC_NAME]),
-        ),
+        ilc_case("ilc_binary_garbage", garbage(4096, 3), err(&[ILC_NAME])),
         Case {
             name: "ilc_binary_garbage_auto_detected",
             files: vec![(ILC.into(), garbage(4096, 5))],
@@ -853,7 +885,13 @@ fn cache_header(b: &[u8]) -> (usize, serde_json::Value) {
 fn cache_with_header(b: &[u8], h: &serde_json::Value) -> Vec<u8> {
     let (hl, _) = cache_header(b);
     let json = serde_json::to_vec(h).unwrap();
-    [&b[..8], &(json.len() as u64).to_le_bytes(), &json, &b[16 + hl..]].concat()
+    [
+        &b[..8],
+        &(json.len() as u64).to_le_bytes(),
+        &json,
+        &b[16 + hl..],
+    ]
+    .concat()
 }
 
 /// The cache with the f32 (or f64) at byte `offset` of the arrays set to NaN.
@@ -890,7 +928,11 @@ fn cache_cases() -> Vec<Case> {
     let mut unknown = header.clone();
     unknown["compression"] = "zstd".into();
     vec![
-        cache_case("cache_empty_file", Vec::new(), err(&[CACHE, "cache truncated at byte 0"])),
+        cache_case(
+            "cache_empty_file",
+            Vec::new(),
+            err(&[CACHE, "cache truncated at byte 0"]),
+        ),
         cache_case(
             "cache_truncated_in_half",
             ok[..ok.len() / 2].to_vec(),
@@ -962,10 +1004,16 @@ fn cache_cases() -> Vec<Case> {
 // ---------------------------------------------------------------- runner
 
 fn cases() -> Vec<Case> {
-    [csv_cases(), magpie_cases(), ilc_cases(), cache_cases(), fuzz_regressions()]
-        .into_iter()
-        .flatten()
-        .collect()
+    [
+        csv_cases(),
+        magpie_cases(),
+        ilc_cases(),
+        cache_cases(),
+        fuzz_regressions(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// Inputs the fuzz targets (fuzz/) crashed on, kept as regression cases.
@@ -989,7 +1037,8 @@ fn run(case: &Case) -> Result<(), String> {
                 format,
                 ..Default::default()
             };
-            io::read(&target, &opts).map(|ds| (ds.traces.len(), ds.report.repairs, ds.report.warnings))
+            io::read(&target, &opts)
+                .map(|ds| (ds.traces.len(), ds.report.repairs, ds.report.warnings))
         }
         Via::Cache => cache::read_traces(&target).map(|t| (t.len(), BTreeMap::new(), Vec::new())),
     }))
@@ -997,7 +1046,8 @@ fn run(case: &Case) -> Result<(), String> {
     match (&case.expect, outcome) {
         (Expect::Error(frags), Err(e)) => {
             let msg = e.to_string();
-            let missing: Vec<&String> = frags.iter().filter(|f| !msg.contains(f.as_str())).collect();
+            let missing: Vec<&String> =
+                frags.iter().filter(|f| !msg.contains(f.as_str())).collect();
             if missing.is_empty() {
                 Ok(())
             } else {
@@ -1049,13 +1099,31 @@ fn the_fixtures_themselves_read_cleanly() {
         (ILC, Format::Ilc, 1),
         ("csl", Format::Magpie, 1),
     ] {
-        let ds = io::read(&dir.path().join(rel), &ReadOptions { format, ..Default::default() }).unwrap();
+        let ds = io::read(
+            &dir.path().join(rel),
+            &ReadOptions {
+                format,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_eq!(ds.traces.len(), traces, "{rel}");
-        assert!(ds.report.repairs.is_empty(), "{rel}: {:?}", ds.report.repairs);
-        assert!(ds.report.warnings.is_empty(), "{rel}: {:?}", ds.report.warnings);
+        assert!(
+            ds.report.repairs.is_empty(),
+            "{rel}: {:?}",
+            ds.report.repairs
+        );
+        assert!(
+            ds.report.warnings.is_empty(),
+            "{rel}: {:?}",
+            ds.report.warnings
+        );
         assert!(ds.traces[0].len() > 100, "{rel}");
     }
-    assert_eq!(cache::read_traces(&dir.path().join(CACHE)).unwrap().len(), 1);
+    assert_eq!(
+        cache::read_traces(&dir.path().join(CACHE)).unwrap().len(),
+        1
+    );
 }
 
 #[test]
@@ -1077,4 +1145,52 @@ fn every_bad_input_gives_a_clear_error_or_a_counted_repair() {
         cases.len(),
         failures.join("\n")
     );
+}
+
+/// With `MAGLOC_FUZZ_SEEDS=<dir>` set, writes small valid inputs of each fuzz target to
+/// `<dir>/<target>/` (the seed corpora of fuzz/README.md); otherwise does nothing.
+#[test]
+fn write_fuzz_seeds_when_asked() {
+    let Some(root) = std::env::var_os("MAGLOC_FUZZ_SEEDS") else {
+        return;
+    };
+    let root = Path::new(&root);
+    let head = |text: &str, n: usize| join(&lines(text)[..n]);
+    let csv = head(&csv_text(), 6);
+    let traces = io::csv::parse_str(&csv, Path::new(CSV), &ReadOptions::default())
+        .unwrap()
+        .traces;
+    let [acc, _, mag, gt] = magpie_texts();
+    let seeds: Vec<(&str, &str, Vec<u8>)> = vec![
+        ("csv", "walk.csv", csv.clone().into_bytes()),
+        ("ilc", "trace.txt", head(&ilc_text(), 40).into_bytes()),
+        ("magpie_stream", "accel.txt", head(&acc, 30).into_bytes()),
+        ("magpie_stream", "gt.txt", head(&gt, 30).into_bytes()),
+        (
+            "magpie_stream",
+            "trial.txt",
+            // odd first byte: split at \u{1} into accel, gyro, mag, gt
+            format!(
+                "\u{1}{}\u{1}{}\u{1}{}\u{1}{}",
+                head(&acc, 60),
+                head(&acc, 60),
+                head(&mag, 60),
+                head(&gt, 20)
+            )
+            .into_bytes(),
+        ),
+        ("cache", "traces.mtc", cache::to_bytes(&traces).unwrap()),
+        (
+            "synth_config",
+            "default.toml",
+            magcore::synth::SynthConfig::default()
+                .to_toml()
+                .into_bytes(),
+        ),
+    ];
+    for (target, name, bytes) in seeds {
+        let d = root.join(target);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join(name), bytes).unwrap();
+    }
 }

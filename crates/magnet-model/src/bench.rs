@@ -270,9 +270,25 @@ mod tests {
     fn layer_table(arch: &MagNetArch, channels: usize, batch: usize) {
         use crate::conv::SparseStrategy;
         let device = Device::flex().autodiff();
+        let from: usize = std::env::var("BENCH_FROM_LAYER")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
         let mut cin = channels;
-        for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
-            let conv = crate::conv::SameConv1dConfig::new(cin, f, k, d).init(&device);
+        for (i, ((&f, &k), &d)) in arch
+            .filters
+            .iter()
+            .zip(&arch.kernels)
+            .zip(&arch.dilations)
+            .enumerate()
+        {
+            if i < from {
+                cin = f;
+                continue;
+            }
+            let conv = crate::conv::SameConv1dConfig::new(cin, f, k, d)
+                .with_imp(ConvImpl::Burn)
+                .init(&device);
             let mut line = format!("{} cin {cin:3} cout {f:3} k {k:2} d {d:2}:", arch.name);
             let burn = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward(x));
             line += &format!(" burn {:7.2} {:7.2}", burn.0 * 1e3, burn.1 * 1e3);

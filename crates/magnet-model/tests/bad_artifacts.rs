@@ -2,6 +2,7 @@
 //! copy of it (truncated or foreign weights, wrong checksum, other format version, config
 //! with unknown keys or wrong types, missing files, an empty directory). Every case must give
 //! the expected typed [`ModelError`] with a message naming the file, and never panic.
+#![allow(clippy::unwrap_used)] // fixtures built here may panic; the code under test may not
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
@@ -170,9 +171,15 @@ fn cases(ok: &Run) -> Vec<Case> {
     vec![
         case(
             "truncated_weights",
-            Run { weights: Some(w[..w.len() / 2].to_vec()), ..ok.clone() },
+            Run {
+                weights: Some(w[..w.len() / 2].to_vec()),
+                ..ok.clone()
+            },
             Kind::Checksum,
-            &[WEIGHTS_FILE, "checksum mismatch: file corrupted or truncated"],
+            &[
+                WEIGHTS_FILE,
+                "checksum mismatch: file corrupted or truncated",
+            ],
         ),
         case(
             "truncated_weights_with_matching_checksum",
@@ -194,7 +201,10 @@ fn cases(ok: &Run) -> Vec<Case> {
         ),
         case(
             "foreign_file_as_weights",
-            Run { weights: Some(png.clone()), ..ok.clone() },
+            Run {
+                weights: Some(png.clone()),
+                ..ok.clone()
+            },
             Kind::Checksum,
             &[WEIGHTS_FILE, "checksum mismatch"],
         ),
@@ -212,31 +222,36 @@ fn cases(ok: &Run) -> Vec<Case> {
         ),
         case(
             "wrong_sha256",
-            ok.clone().with_meta(&set(&meta, &["sha256_weights"], "0123abcd".into())),
+            ok.clone()
+                .with_meta(&set(&meta, &["sha256_weights"], "0123abcd".into())),
             Kind::Checksum,
             &[WEIGHTS_FILE, "expected sha256 0123abcd"],
         ),
         case(
             "format_version_2",
-            ok.clone().with_meta(&set(&meta, &["format_version"], 2.into())),
+            ok.clone()
+                .with_meta(&set(&meta, &["format_version"], 2.into())),
             Kind::FormatVersion,
             &["has format version 2, this build reads 1"],
         ),
         case(
             "format_version_huge",
-            ok.clone().with_meta(&set(&meta, &["format_version"], u64::MAX.into())),
+            ok.clone()
+                .with_meta(&set(&meta, &["format_version"], u64::MAX.into())),
             Kind::FormatVersion,
             &["this build reads 1"],
         ),
         case(
             "format_version_a_string",
-            ok.clone().with_meta(&set(&meta, &["format_version"], "1".into())),
+            ok.clone()
+                .with_meta(&set(&meta, &["format_version"], "1".into())),
             Kind::Parse,
             &[META_FILE, "no integer `format_version`"],
         ),
         case(
             "meta_json_unknown_key",
-            ok.clone().with_meta(&set(&meta, &["signed_by"], "me".into())),
+            ok.clone()
+                .with_meta(&set(&meta, &["signed_by"], "me".into())),
             Kind::Parse,
             &[META_FILE, "unknown field `signed_by`"],
         ),
@@ -248,37 +263,49 @@ fn cases(ok: &Run) -> Vec<Case> {
         ),
         case(
             "meta_json_not_json",
-            Run { meta: Some(b"format_version = 1".to_vec()), ..ok.clone() },
+            Run {
+                meta: Some(b"format_version = 1".to_vec()),
+                ..ok.clone()
+            },
             Kind::Parse,
             &[META_FILE, "expected"],
         ),
         case(
             "meta_json_not_utf8",
-            Run { meta: Some(vec![0xff, 0xfe, b'{', b'}']), ..ok.clone() },
+            Run {
+                meta: Some(vec![0xff, 0xfe, b'{', b'}']),
+                ..ok.clone()
+            },
             Kind::Parse,
             &[META_FILE],
         ),
         case(
             "missing_meta_json",
-            Run { meta: None, ..ok.clone() },
+            Run {
+                meta: None,
+                ..ok.clone()
+            },
             Kind::Parse,
             &[META_FILE, "not a finished run directory"],
         ),
         case(
             "config_json_unknown_key",
-            ok.clone().with_config(&set(&config, &["dropout"], 0.5.into())),
+            ok.clone()
+                .with_config(&set(&config, &["dropout"], 0.5.into())),
             Kind::Parse,
             &[CONFIG_FILE, "unknown field `dropout`"],
         ),
         case(
             "config_json_wrong_type",
-            ok.clone().with_config(&set(&config, &["in_channels"], "two".into())),
+            ok.clone()
+                .with_config(&set(&config, &["in_channels"], "two".into())),
             Kind::Parse,
             &[CONFIG_FILE, "invalid type", "expected usize"],
         ),
         case(
             "config_json_unknown_arch",
-            ok.clone().with_config(&set(&config, &["arch"], "transformer".into())),
+            ok.clone()
+                .with_config(&set(&config, &["arch"], "transformer".into())),
             Kind::Parse,
             &[CONFIG_FILE, "unknown variant `transformer`"],
         ),
@@ -293,13 +320,17 @@ fn cases(ok: &Run) -> Vec<Case> {
         ),
         case(
             "config_json_empty",
-            Run { config: Some(Vec::new()), ..ok.clone() },
+            Run {
+                config: Some(Vec::new()),
+                ..ok.clone()
+            },
             Kind::Parse,
             &[CONFIG_FILE, "EOF"],
         ),
         case(
             "config_json_inconsistent_channels",
-            ok.clone().with_config(&set(&config, &["in_channels"], 3.into())),
+            ok.clone()
+                .with_config(&set(&config, &["in_channels"], 3.into())),
             Kind::Parse,
             &[CONFIG_FILE, "inconsistent channels: in_channels 3"],
         ),
@@ -311,19 +342,29 @@ fn cases(ok: &Run) -> Vec<Case> {
         ),
         case(
             "missing_config_json",
-            Run { config: None, ..ok.clone() },
+            Run {
+                config: None,
+                ..ok.clone()
+            },
             Kind::Io,
             &[CONFIG_FILE, "cannot access"],
         ),
         case(
             "missing_weights",
-            Run { weights: None, ..ok.clone() },
+            Run {
+                weights: None,
+                ..ok.clone()
+            },
             Kind::Io,
             &[WEIGHTS_FILE, "cannot access"],
         ),
         case(
             "empty_directory",
-            Run { weights: None, config: None, meta: None },
+            Run {
+                weights: None,
+                config: None,
+                meta: None,
+            },
             Kind::Parse,
             &[META_FILE, "not a finished run directory"],
         ),
