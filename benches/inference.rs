@@ -18,23 +18,31 @@ fn input<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
 }
 
 fn network(arch: Arch, imp: ConvImpl, device: &Device) -> Network {
-    arch.network(2, None).expect("preset is valid").init_seeded(device, 0).with_conv_impl(imp)
+    arch.network(2, None)
+        .expect("preset is valid")
+        .init_seeded(device, 0)
+        .with_conv_impl(imp)
 }
 
 fn benches(c: &mut Criterion) {
     let imps = [("sparse", ConvImpl::Sparse), ("burn", ConvImpl::Burn)];
     for arch in [Arch::S, Arch::Xl] {
         let mut g = c.benchmark_group(format!("magnet_{}", arch.name()));
-        g.sample_size(10).measurement_time(std::time::Duration::from_secs(4));
+        g.sample_size(10)
+            .measurement_time(std::time::Duration::from_secs(4));
         for (name, imp) in imps {
             let device = Device::flex();
             let net = network(arch, imp, &device);
             let x1 = input([1, 2, 200], &device);
             g.throughput(Throughput::Elements(1));
-            g.bench_function(BenchmarkId::new("infer_b1", name), |b| b.iter(|| net.forward(x1.clone()).into_data()));
+            g.bench_function(BenchmarkId::new("infer_b1", name), |b| {
+                b.iter(|| net.forward(x1.clone()).into_data())
+            });
             let x256 = input([256, 2, 200], &device);
             g.throughput(Throughput::Elements(256));
-            g.bench_function(BenchmarkId::new("infer_b256", name), |b| b.iter(|| net.forward(x256.clone()).into_data()));
+            g.bench_function(BenchmarkId::new("infer_b256", name), |b| {
+                b.iter(|| net.forward(x256.clone()).into_data())
+            });
 
             let ad = Device::flex().autodiff();
             let mut model = Some(network(arch, imp, &ad));
@@ -45,7 +53,8 @@ fn benches(c: &mut Criterion) {
             g.bench_function(BenchmarkId::new("train_b64", name), |b| {
                 b.iter(|| {
                     let m = model.take().expect("model is put back after every step");
-                    let loss = L1Loss::new().forward(m.forward(x64.clone()), y64.clone(), Reduction::Mean);
+                    let loss =
+                        L1Loss::new().forward(m.forward(x64.clone()), y64.clone(), Reduction::Mean);
                     let grads = GradientsParams::from_grads(loss.backward(), &m);
                     model = Some(optim.step(1e-3, m, grads));
                 })

@@ -10,7 +10,8 @@ use magloc::magcore::synth::{self, Preset};
 use magloc::magcore::window::WindowConfig;
 
 fn ilc_floor() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ilc20/site1/B1/path_data_files");
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ilc20/site1/B1/path_data_files");
     p.is_dir().then_some(p)
 }
 
@@ -45,14 +46,21 @@ fn benches(c: &mut Criterion) {
 
     // Features + windows: a simulated building's traces, gravity precomputed (as training
     // does once per trace), then inv features and the window list, no rotation and random.
-    let data = synth::generate(&Preset::SimCsl.config(), Preset::SimCsl.default_seed()).expect("preset generates");
+    let data = synth::generate(&Preset::SimCsl.config(), Preset::SimCsl.default_seed())
+        .expect("preset generates");
     let pipeline = Pipeline::default();
-    let prepared: Vec<_> = data.traces.iter().map(|t| pipeline.prepare(t).expect("prepare")).collect();
+    let prepared: Vec<_> = data
+        .traces
+        .iter()
+        .map(|t| pipeline.prepare(t).expect("prepare"))
+        .collect();
     let samples: u64 = prepared.iter().map(|p| p.len() as u64).sum();
     g.throughput(Throughput::Elements(samples));
     g.bench_function("features_windows_inv", |b| {
         b.iter(|| {
-            let set = pipeline.sequences(&prepared, &RotationSpec::None, 0).expect("features");
+            let set = pipeline
+                .sequences(&prepared, &RotationSpec::None, 0)
+                .expect("features");
             set.windows(WindowConfig::default(), None).len()
         })
     });
@@ -64,13 +72,23 @@ fn benches(c: &mut Criterion) {
         })
     });
     g.bench_function("gravity_prepare_zero_phase", |b| {
-        b.iter(|| data.traces.iter().map(|t| pipeline.prepare(t).expect("prepare").len()).sum::<usize>())
+        b.iter(|| {
+            data.traces
+                .iter()
+                .map(|t| pipeline.prepare(t).expect("prepare").len())
+                .sum::<usize>()
+        })
     });
 
     // The whole sim-csl preset (about 30 minutes of walks).
     g.throughput(Throughput::Elements(1));
     g.bench_function("synth_generate_sim_csl", |b| {
-        b.iter(|| synth::generate(&Preset::SimCsl.config(), Preset::SimCsl.default_seed()).expect("preset").traces.len())
+        b.iter(|| {
+            synth::generate(&Preset::SimCsl.config(), Preset::SimCsl.default_seed())
+                .expect("preset")
+                .traces
+                .len()
+        })
     });
     g.finish();
 }

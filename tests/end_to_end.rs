@@ -14,13 +14,28 @@ use magloc::magnet_model::{Arch, ConvLayer, Localizer};
 fn tiny_config() -> TrainConfig {
     let mut cfg = TrainConfig::new(Arch::S);
     cfg.layers = Some(vec![
-        ConvLayer { filters: 8, kernel: 5, dilation: 1 },
-        ConvLayer { filters: 8, kernel: 5, dilation: 4 },
-        ConvLayer { filters: 8, kernel: 5, dilation: 16 },
+        ConvLayer {
+            filters: 8,
+            kernel: 5,
+            dilation: 1,
+        },
+        ConvLayer {
+            filters: 8,
+            kernel: 5,
+            dilation: 4,
+        },
+        ConvLayer {
+            filters: 8,
+            kernel: 5,
+            dilation: 16,
+        },
     ]);
     cfg.epochs = 3;
     cfg.batch_size = 32;
-    cfg.window = WindowConfig { len: 200, stride: 25 };
+    cfg.window = WindowConfig {
+        len: 200,
+        stride: 25,
+    };
     cfg.max_train_windows = Some(600);
     cfg.seed = 3;
     cfg
@@ -31,13 +46,29 @@ fn simulated_walks_train_save_load_and_locate() {
     let mut sc = Preset::SimCsl.config();
     sc.walks = 8;
     let data = synth::generate(&sc, 11).unwrap();
-    let pipeline = Pipeline { features: FeatureSet::Inv, ..Pipeline::default() };
-    let prepared: Vec<_> = data.traces.iter().map(|t| pipeline.prepare(t).unwrap()).collect();
+    let pipeline = Pipeline {
+        features: FeatureSet::Inv,
+        ..Pipeline::default()
+    };
+    let prepared: Vec<_> = data
+        .traces
+        .iter()
+        .map(|t| pipeline.prepare(t).unwrap())
+        .collect();
     let split = Split::by_fraction(prepared.len(), 0.6, 0.2, 0).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let cfg = tiny_config();
-    let out = train(&cfg, &pipeline, &prepared, &split, &run, &mut |_| {}, &AtomicBool::new(false)).unwrap();
+    let out = train(
+        &cfg,
+        &pipeline,
+        &prepared,
+        &split,
+        &run,
+        &mut |_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     assert_eq!(out.epochs_done, 3);
 
     // A service only needs the run directory.
@@ -45,15 +76,27 @@ fn simulated_walks_train_save_load_and_locate() {
     loc.check_features(FeatureSet::Inv).unwrap();
     assert!(loc.check_features(FeatureSet::Raw).is_err());
     let test: Vec<_> = split.test.iter().map(|&i| prepared[i].clone()).collect();
-    let set = loc.pipeline().sequences(&test, &RotationSpec::None, 0).unwrap();
-    let refs = set.windows(WindowConfig { len: 200, stride: 50 }, None);
+    let set = loc
+        .pipeline()
+        .sequences(&test, &RotationSpec::None, 0)
+        .unwrap();
+    let refs = set.windows(
+        WindowConfig {
+            len: 200,
+            stride: 50,
+        },
+        None,
+    );
     let pred = loc.predict_set(&set, &refs).unwrap();
     let truth = set.targets(&refs);
     let stats = ErrorStats::compute(&pred, &truth).unwrap();
     assert!(stats.mae_m.is_finite() && stats.mae_m > 0.0);
     // Positions come out in metres, inside the building's footprint (with slack).
     let [w, h] = data.building.footprint_m;
-    assert!(pred.iter().all(|p| p[0] > -w && p[0] < 2.0 * w && p[1] > -h && p[1] < 2.0 * h));
+    assert!(
+        pred.iter()
+            .all(|p| p[0] > -w && p[0] < 2.0 * w && p[1] > -h && p[1] < 2.0 * h)
+    );
 
     // The same trace located directly gives the same positions.
     let trace = &data.traces[split.test[0]];
@@ -65,14 +108,19 @@ fn simulated_walks_train_save_load_and_locate() {
     }
 
     // Invariant features: the model's answer does not move when the test phone is rotated.
-    let rotated = loc.pipeline().sequences(&test, &"random:20".parse().unwrap(), 5).unwrap();
+    let rotated = loc
+        .pipeline()
+        .sequences(&test, &"random:20".parse().unwrap(), 5)
+        .unwrap();
     let pred_rot = loc.predict_set(&rotated, &refs).unwrap();
     for (a, b) in pred.iter().zip(&pred_rot) {
         assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 0.05, "{a:?} vs {b:?}");
     }
 
     // The baseline is computed on the same windows.
-    let train_set = pipeline.sequences(&prepared, &RotationSpec::None, 0).unwrap();
+    let train_set = pipeline
+        .sequences(&prepared, &RotationSpec::None, 0)
+        .unwrap();
     let train_refs = train_set.windows(cfg.window, Some(&split.train));
     let guess = mean_position_guess(&train_set.targets(&train_refs), &truth).unwrap();
     assert!(guess.mae_m > 0.0);

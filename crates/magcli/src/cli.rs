@@ -57,6 +57,11 @@ pub enum Command {
     ///
     /// Example: magcli bench --model s --threads 2 --json
     Bench(BenchArgs),
+    /// Trajectory-level positioning: particle filter over PDR steps on the magnetic map,
+    /// from an unknown start, on every test trace; metrics, positions and figures.
+    ///
+    /// Example: magcli pf --building sim-csl --out runs/pf-csl --json
+    Pf(crate::commands::pf::PfArgs),
 }
 
 /// Where the data come from: a built-in synthetic building or a path.
@@ -146,7 +151,7 @@ pub struct TrainArgs {
     /// [default: s].
     #[arg(long, value_name = "s|xl|cnn|lstm")]
     pub model: Option<String>,
-    /// Maximum epochs (early stopping may end sooner) [default: 30].
+    /// Maximum epochs (early stopping may end sooner) [default: 25].
     #[arg(long, value_name = "N")]
     pub epochs: Option<usize>,
     /// Rotation of the training data: none, fixed:AXIS:DEG (AXIS x|y|z|all) or
@@ -174,7 +179,7 @@ pub struct TrainArgs {
     /// Learning rate [default: 0.001].
     #[arg(long, value_name = "LR")]
     pub lr: Option<f64>,
-    /// Window stride of the training windows in samples [default: 10].
+    /// Window stride of the training windows in samples [default: 20].
     #[arg(long, value_name = "N")]
     pub stride: Option<usize>,
     /// Machine-readable JSON (the metrics) on stdout.
@@ -244,7 +249,11 @@ pub struct SweepArgs {
     #[command(flatten)]
     pub source: DataArgs,
     /// Rotation angles σ in degrees.
-    #[arg(long, value_name = "LIST", default_value = "0,1,2,3,4,5,6,7,8,9,10,12,15,20")]
+    #[arg(
+        long,
+        value_name = "LIST",
+        default_value = "0,1,2,3,4,5,6,7,8,9,10,12,15,20"
+    )]
     pub sigmas: String,
     /// Scenarios: fix (train+test fixed), test (random, test only), test+train (random, both),
     /// axes (fixed 88° per axis, experiment 1).

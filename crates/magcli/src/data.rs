@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use magcore::Trace;
 use magcore::io::{self, Format, ReadOptions, ReadReport};
 use magcore::synth::{self, Preset};
-use magcore::Trace;
 use sha2::{Digest, Sha256};
 
 use crate::exit::usage;
@@ -33,27 +33,35 @@ pub struct Loaded {
 
 /// The default folder of generated data: `$MAGLOC_DATA_DIR` or `data/cache`.
 pub fn data_dir(flag: Option<&Path>) -> PathBuf {
-    flag.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("data/cache"))
+    flag.map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("data/cache"))
 }
 
 /// Parses a `--format` value.
 pub fn format(s: &str) -> Result<Format> {
-    s.parse::<Format>().map_err(|e| usage(format!("--format: {e}")))
+    s.parse::<Format>()
+        .map_err(|e| usage(format!("--format: {e}")))
 }
 
 /// Generates (or reads from the cache) a synthetic preset's traces.
 pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Trace>, u64)> {
     let preset = Preset::from_name(name).map_err(|e| usage(format!("--building: {e}")))?;
     let seed = seed.unwrap_or_else(|| preset.default_seed());
-    let file = dir.join(format!("{name}-seed{seed}-gen{}.trc", synth::GENERATOR_VERSION));
+    let file = dir.join(format!(
+        "{name}-seed{seed}-gen{}.trc",
+        synth::GENERATOR_VERSION
+    ));
     if file.exists() {
         match magcore::cache::read_traces(&file) {
             Ok(t) => return Ok((t, seed)),
-            Err(e) => tracing::warn!(file = %file.display(), error = %e, "ignoring unreadable cache, regenerating"),
+            Err(e) => {
+                tracing::warn!(file = %file.display(), error = %e, "ignoring unreadable cache, regenerating")
+            }
         }
     }
     let pb = crate::progress::spinner(&format!("generating {name}"));
-    let data = synth::generate(&preset.config(), seed).with_context(|| format!("generating {name}"))?;
+    let data =
+        synth::generate(&preset.config(), seed).with_context(|| format!("generating {name}"))?;
     pb.finish_and_clear();
     if let Err(e) = magcore::cache::write_traces(&file, &data.traces) {
         tracing::warn!(file = %file.display(), error = %e, "could not cache the generated traces");
@@ -62,7 +70,12 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
 }
 
 /// Loads the data named by the flags.
-pub fn load(building: Option<&str>, data: Option<&Path>, fmt: &str, dir: Option<&Path>) -> Result<Loaded> {
+pub fn load(
+    building: Option<&str>,
+    data: Option<&Path>,
+    fmt: &str,
+    dir: Option<&Path>,
+) -> Result<Loaded> {
     let fmt = format(fmt)?;
     match (building, data) {
         (Some(b), None) => {
@@ -73,36 +86,64 @@ pub fn load(building: Option<&str>, data: Option<&Path>, fmt: &str, dir: Option<
                 )));
             }
             let (traces, _seed) = synth_traces(b, None, &data_dir(dir))?;
-            finish(traces, b.to_string(), "synth".into(), ReadReport::default(), None)
+            finish(
+                traces,
+                b.to_string(),
+                "synth".into(),
+                ReadReport::default(),
+                None,
+            )
         }
         (b, Some(path)) => {
             if !path.exists() {
-                return Err(usage(format!("--data {}: no such file or directory", path.display())));
+                return Err(usage(format!(
+                    "--data {}: no such file or directory",
+                    path.display()
+                )));
             }
             if path.join(PREP_MARKER).exists() {
                 let traces = magcore::cache::read_traces(&path.join("traces.trc"))?;
                 let manifest = path.join("split.json");
                 let label = label_of(path);
-                let dataset = traces.first().map(|t| t.meta.dataset.clone()).unwrap_or_default();
-                return finish(traces, label, dataset, ReadReport::default(), manifest.exists().then_some(manifest));
+                let dataset = traces
+                    .first()
+                    .map(|t| t.meta.dataset.clone())
+                    .unwrap_or_default();
+                return finish(
+                    traces,
+                    label,
+                    dataset,
+                    ReadReport::default(),
+                    manifest.exists().then_some(manifest),
+                );
             }
             let pb = crate::progress::spinner(&format!("reading {}", path.display()));
-            let opts = ReadOptions { format: fmt, ..ReadOptions::default() };
-            let set = io::read(path, &opts).with_context(|| format!("reading {}", path.display()))?;
+            let opts = ReadOptions {
+                format: fmt,
+                ..ReadOptions::default()
+            };
+            let set =
+                io::read(path, &opts).with_context(|| format!("reading {}", path.display()))?;
             pb.finish_and_clear();
             let mut traces = set.traces;
             let mut label = label_of(path);
             if let Some(b) = b {
                 traces.retain(|t| t.meta.building.eq_ignore_ascii_case(b));
                 if traces.is_empty() {
-                    return Err(usage(format!("--building {b}: no trace of that building in {}", path.display())));
+                    return Err(usage(format!(
+                        "--building {b}: no trace of that building in {}",
+                        path.display()
+                    )));
                 }
                 label = b.to_string();
             }
             if traces.is_empty() {
                 return Err(usage(format!("{}: no usable trace found", path.display())));
             }
-            let dataset = traces.first().map(|t| t.meta.dataset.clone()).unwrap_or_default();
+            let dataset = traces
+                .first()
+                .map(|t| t.meta.dataset.clone())
+                .unwrap_or_default();
             finish(traces, label, dataset, set.report, None)
         }
         (None, None) => Err(usage("give --building NAME or --data PATH")),
@@ -111,12 +152,28 @@ pub fn load(building: Option<&str>, data: Option<&Path>, fmt: &str, dir: Option<
 
 fn label_of(path: &Path) -> String {
     let canon = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
-    canon.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "data".into())
+    canon
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "data".into())
 }
 
-fn finish(traces: Vec<Trace>, label: String, dataset: String, report: ReadReport, manifest: Option<PathBuf>) -> Result<Loaded> {
+fn finish(
+    traces: Vec<Trace>,
+    label: String,
+    dataset: String,
+    report: ReadReport,
+    manifest: Option<PathBuf>,
+) -> Result<Loaded> {
     let fingerprint = fingerprint(&traces)?;
-    Ok(Loaded { traces, label, dataset, fingerprint, report, manifest })
+    Ok(Loaded {
+        traces,
+        label,
+        dataset,
+        fingerprint,
+        report,
+        manifest,
+    })
 }
 
 /// SHA-256 (hex) of the traces' compact serialisation.

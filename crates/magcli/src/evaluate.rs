@@ -26,9 +26,21 @@ pub struct Evaluation {
 }
 
 /// Runs `loc` on every window (stride `stride`) of `prepared`, rotated by `rot`.
-pub fn evaluate(loc: &Localizer, prepared: &[Prepared], rot: &RotationSpec, seed: u64, stride: usize) -> Result<Evaluation> {
+pub fn evaluate(
+    loc: &Localizer,
+    prepared: &[Prepared],
+    rot: &RotationSpec,
+    seed: u64,
+    stride: usize,
+) -> Result<Evaluation> {
     let set = loc.pipeline().sequences(prepared, rot, seed)?;
-    let refs = set.windows(WindowConfig { len: loc.window().len, stride }, None);
+    let refs = set.windows(
+        WindowConfig {
+            len: loc.window().len,
+            stride,
+        },
+        None,
+    );
     if refs.is_empty() {
         anyhow::bail!(crate::exit::UsageError(format!(
             "no window of {} samples fits in the {} evaluation trace(s)",
@@ -39,7 +51,13 @@ pub fn evaluate(loc: &Localizer, prepared: &[Prepared], rot: &RotationSpec, seed
     let pred = loc.predict_set(&set, &refs)?;
     let truth = set.targets(&refs);
     let stats = ErrorStats::compute(&pred, &truth)?;
-    Ok(Evaluation { stats, refs, pred, truth, set })
+    Ok(Evaluation {
+        stats,
+        refs,
+        pred,
+        truth,
+        set,
+    })
 }
 
 /// Coverage-aware figures: how far test positions are from the nearest training position.
@@ -105,7 +123,11 @@ pub fn coverage(train_positions: &[[f64; 2]], ev: &Evaluation) -> Coverage {
         }
     }
     Coverage {
-        covered_fraction: if err.is_empty() { 0.0 } else { cn as f64 / err.len() as f64 },
+        covered_fraction: if err.is_empty() {
+            0.0
+        } else {
+            cn as f64 / err.len() as f64
+        },
         covered_mae_m: (cn > 0).then(|| cs / cn as f64),
         uncovered_mae_m: (un > 0).then(|| us / un as f64),
     }

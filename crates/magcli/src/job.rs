@@ -9,8 +9,8 @@ use magcore::pipeline::{Pipeline, Prepared};
 use magcore::rotation::{RotationMode, RotationSpec};
 use magcore::split::Split;
 use magcore::window::WindowConfig;
-use magnet_model::train::TrainConfig;
 use magnet_model::Arch;
+use magnet_model::train::TrainConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::cli::TrainArgs;
@@ -21,7 +21,10 @@ use crate::settings::{ExperimentFile, parse};
 /// Default stride of test windows (1 s at 50 Hz).
 pub const DEFAULT_TEST_STRIDE: usize = 50;
 /// Default number of epochs of `magcli train`.
-pub const DEFAULT_EPOCHS: usize = 30;
+pub const DEFAULT_EPOCHS: usize = 25;
+/// Default stride of training windows (0.4 s): overlapping windows 10 samples apart add
+/// little but time on a 2-core CPU.
+pub const DEFAULT_TRAIN_STRIDE: usize = 20;
 
 /// Everything a training run needs, resolved.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -52,11 +55,26 @@ impl TrainJob {
         let building = a.source.building.clone().or(f.building.clone());
         let data = a.source.data.clone().or(f.data.clone());
         if building.is_none() && data.is_none() {
-            return Err(usage("give --building NAME or --data PATH (or set them in --config)"));
+            return Err(usage(
+                "give --building NAME or --data PATH (or set them in --config)",
+            ));
         }
-        let format = if a.source.format != "auto" { a.source.format.clone() } else { f.format.clone().unwrap_or_else(|| "auto".into()) };
-        let features: FeatureSet = parse("--features", a.features.as_deref().or(f.features.as_deref()).unwrap_or("inv"))?;
-        let arch: Arch = parse("--model", a.model.as_deref().or(f.model.as_deref()).unwrap_or("s"))?;
+        let format = if a.source.format != "auto" {
+            a.source.format.clone()
+        } else {
+            f.format.clone().unwrap_or_else(|| "auto".into())
+        };
+        let features: FeatureSet = parse(
+            "--features",
+            a.features
+                .as_deref()
+                .or(f.features.as_deref())
+                .unwrap_or("inv"),
+        )?;
+        let arch: Arch = parse(
+            "--model",
+            a.model.as_deref().or(f.model.as_deref()).unwrap_or("s"),
+        )?;
         let mut t = TrainConfig::new(arch);
         t.layers = f.layers.clone();
         t.epochs = a.epochs.or(f.epochs).unwrap_or(DEFAULT_EPOCHS);
@@ -65,14 +83,25 @@ impl TrainJob {
         t.weight_decay = f.weight_decay.unwrap_or(t.weight_decay);
         t.patience = f.patience.unwrap_or(t.patience);
         t.seed = a.seed.or(f.seed).unwrap_or(0);
-        t.window = WindowConfig { len: f.window.unwrap_or(200), stride: a.stride.or(f.stride).unwrap_or(10) };
-        t.train_rotation =
-            parse::<RotationSpec>("--train-rotation", a.train_rotation.as_deref().or(f.train_rotation.as_deref()).unwrap_or("none"))?;
+        t.window = WindowConfig {
+            len: f.window.unwrap_or(200),
+            stride: a.stride.or(f.stride).unwrap_or(DEFAULT_TRAIN_STRIDE),
+        };
+        t.train_rotation = parse::<RotationSpec>(
+            "--train-rotation",
+            a.train_rotation
+                .as_deref()
+                .or(f.train_rotation.as_deref())
+                .unwrap_or("none"),
+        )?;
         t.rotation_redraw = a.redraw_rotation || f.redraw_rotation.unwrap_or(false);
         t.max_train_windows = f.max_train_windows;
         t.check().map_err(|e| usage(e.to_string()))?;
-        let pipeline =
-            Pipeline { features, gravity: f.gravity.unwrap_or_else(GravityConfig::default), rotation_mode: RotationMode::MagAndGravity };
+        let pipeline = Pipeline {
+            features,
+            gravity: f.gravity.unwrap_or_else(GravityConfig::default),
+            rotation_mode: RotationMode::MagAndGravity,
+        };
         Ok(TrainJob {
             building,
             data,
@@ -87,16 +116,19 @@ impl TrainJob {
 
     /// Loads the job's data.
     pub fn load(&self) -> Result<Loaded> {
-        data::load(self.building.as_deref(), self.data.as_deref(), &self.format, self.data_dir.as_deref())
+        data::load(
+            self.building.as_deref(),
+            self.data.as_deref(),
+            &self.format,
+            self.data_dir.as_deref(),
+        )
     }
 
     /// A default run directory name.
     pub fn default_out(&self, label: &str) -> PathBuf {
         PathBuf::from("runs").join(format!(
             "{label}-{}-{}-seed{}",
-            self.pipeline.features,
-            self.train.arch,
-            self.train.seed
+            self.pipeline.features, self.train.arch, self.train.seed
         ))
     }
 }
@@ -125,20 +157,41 @@ pub fn split(spec: &str, loaded: &Loaded, ids: &[String], seed: u64) -> Result<S
         path => Some(PathBuf::from(path)),
     };
     if let Some(m) = manifest {
-        let text = std::fs::read_to_string(&m).map_err(|e| usage(format!("split manifest {}: {e}", m.display())))?;
+        let text = std::fs::read_to_string(&m)
+            .map_err(|e| usage(format!("split manifest {}: {e}", m.display())))?;
         return Ok(Split::from_manifest(&text, ids, &m)?);
     }
     if let Some(rest) = spec.strip_prefix("fraction:") {
         let parts: Vec<&str> = rest.split(':').collect();
         let (tr, va) = match parts.as_slice() {
-            [a, b] => (parse::<f64>("split train fraction", a)?, parse::<f64>("split val fraction", b)?),
-            _ => return Err(usage(format!("split `{spec}`: expected fraction:TRAIN:VAL, e.g. fraction:0.7:0.15"))),
+            [a, b] => (
+                parse::<f64>("split train fraction", a)?,
+                parse::<f64>("split val fraction", b)?,
+            ),
+            _ => {
+                return Err(usage(format!(
+                    "split `{spec}`: expected fraction:TRAIN:VAL, e.g. fraction:0.7:0.15"
+                )));
+            }
         };
         return Ok(Split::by_fraction(ids.len(), tr, va, seed)?);
     }
     if loaded.dataset == "magpie" {
-        let keys: Vec<(Option<bool>, u32)> =
-            loaded.traces.iter().map(|t| (t.meta.live_loads, t.meta.trial.split(['.', '-', '_']).next().and_then(|n| n.parse().ok()).unwrap_or(0))).collect();
+        let keys: Vec<(Option<bool>, u32)> = loaded
+            .traces
+            .iter()
+            .map(|t| {
+                (
+                    t.meta.live_loads,
+                    t.meta
+                        .trial
+                        .split(['.', '-', '_'])
+                        .next()
+                        .and_then(|n| n.parse().ok())
+                        .unwrap_or(0),
+                )
+            })
+            .collect();
         return Ok(Split::magpie_rule(&keys));
     }
     Ok(Split::by_fraction(ids.len(), 0.7, 0.15, seed)?)

@@ -40,7 +40,12 @@ fn palette(i: usize) -> RGBColor {
 }
 
 fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
-    let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut b = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for p in series.iter().flat_map(|s| &s.points) {
         b = (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1));
     }
@@ -49,10 +54,21 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     }
     let pad_y = ((b.3 - b.2) * 0.05).max(1e-6);
     let pad_x = if b.1 > b.0 { 0.0 } else { 1.0 };
-    (b.0 - pad_x, b.1 + pad_x, (b.2 - pad_y).min(0.0f64.max(b.2 - pad_y)), b.3 + pad_y)
+    (
+        b.0 - pad_x,
+        b.1 + pad_x,
+        (b.2 - pad_y).min(0.0f64.max(b.2 - pad_y)),
+        b.3 + pad_y,
+    )
 }
 
-fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, xl: &str, yl: &str, series: &[Series]) -> Result<()>
+fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    xl: &str,
+    yl: &str,
+    series: &[Series],
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -65,14 +81,25 @@ where
         .y_label_area_size(56)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e:?}"))?;
-    chart.configure_mesh().x_desc(xl).y_desc(yl).label_style(("sans-serif", 14)).draw().map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(xl)
+        .y_desc(yl)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
     for (i, s) in series.iter().enumerate() {
         let color = palette(i);
         chart
-            .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                color.stroke_width(2),
+            ))
             .map_err(|e| anyhow!("{e:?}"))?
             .label(s.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
         chart
             .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
             .map_err(|e| anyhow!("{e:?}"))?;
@@ -94,7 +121,10 @@ pub fn line_chart(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+    {
         let area = SVGBackend::new(path, (900, 560)).into_drawing_area();
         draw_lines(&area, title, xl, yl, series)
     } else {
@@ -105,13 +135,22 @@ pub fn line_chart(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series
 
 /// Viridis-like colour map of `t` in [0, 1] (five anchors, linear in between).
 fn colormap(t: f64) -> RGBColor {
-    const A: [(f64, f64, f64); 5] =
-        [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (253.0, 231.0, 37.0)];
+    const A: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
     let t = t.clamp(0.0, 1.0) * 4.0;
     let i = (t.floor() as usize).min(3);
     let f = t - i as f64;
     let (a, b) = (A[i], A[i + 1]);
-    RGBColor((a.0 + f * (b.0 - a.0)) as u8, (a.1 + f * (b.1 - a.1)) as u8, (a.2 + f * (b.2 - a.2)) as u8)
+    RGBColor(
+        (a.0 + f * (b.0 - a.0)) as u8,
+        (a.1 + f * (b.1 - a.1)) as u8,
+        (a.2 + f * (b.2 - a.2)) as u8,
+    )
 }
 
 /// A PNG map of |B| at hand height over the building, corridors outlined, walks drawn.
@@ -124,7 +163,11 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
     let mut sorted: Vec<f64> = grid.iter().copied().filter(|v| v.is_finite()).collect();
     sorted.sort_by(f64::total_cmp);
     let lo = sorted.get(sorted.len() / 50).copied().unwrap_or(0.0);
-    let hi = sorted.get(sorted.len() * 49 / 50).copied().unwrap_or(1.0).max(lo + 1e-6);
+    let hi = sorted
+        .get(sorted.len() * 49 / 50)
+        .copied()
+        .unwrap_or(1.0)
+        .max(lo + 1e-6);
     let px = 12.0; // pixels per metre
     let (iw, ih) = ((w * px) as u32 + 150, (h * px) as u32 + 90);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -134,41 +177,82 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
     root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
     let (main, bar) = root.split_horizontally(iw - 90);
     let mut chart = ChartBuilder::on(&main)
-        .caption(format!("{}: |B| at 1.1 m ({lo:.0}-{hi:.0} µT), walks", b.name), ("sans-serif", 18))
+        .caption(
+            format!("{}: |B| at 1.1 m ({lo:.0}-{hi:.0} µT), walks", b.name),
+            ("sans-serif", 18),
+        )
         .margin(8)
         .x_label_area_size(30)
         .y_label_area_size(40)
         .build_cartesian_2d(0.0..w, 0.0..h)
         .map_err(|e| anyhow!("{e:?}"))?;
-    chart.configure_mesh().disable_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(|e| anyhow!("{e:?}"))?;
     chart
-        .draw_series((0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| {
-            let v = grid[j * nx + i];
-            let (x, y) = (i as f64 * res, j as f64 * res);
-            let c = colormap((v - lo) / (hi - lo));
-            Rectangle::new([(x, y), (x + res, y + res)], c.mix(0.55).filled())
-        }))
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .draw_series(
+            (0..ny)
+                .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                .map(|(i, j)| {
+                    let v = grid[j * nx + i];
+                    let (x, y) = (i as f64 * res, j as f64 * res);
+                    let c = colormap((v - lo) / (hi - lo));
+                    Rectangle::new([(x, y), (x + res, y + res)], c.mix(0.55).filled())
+                }),
+        )
         .map_err(|e| anyhow!("{e:?}"))?;
     for c in &b.corridors {
         let (p, q) = (b.nodes[c.a], b.nodes[c.b]);
         let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
         let len = dx.hypot(dy).max(1e-9);
         let (nx_, ny_) = (-dy / len * c.width_m / 2.0, dx / len * c.width_m / 2.0);
-        let poly = vec![(p[0] + nx_, p[1] + ny_), (q[0] + nx_, q[1] + ny_), (q[0] - nx_, q[1] - ny_), (p[0] - nx_, p[1] - ny_), (p[0] + nx_, p[1] + ny_)];
-        chart.draw_series(std::iter::once(PathElement::new(poly, BLACK.stroke_width(1)))).map_err(|e| anyhow!("{e:?}"))?;
+        let poly = vec![
+            (p[0] + nx_, p[1] + ny_),
+            (q[0] + nx_, q[1] + ny_),
+            (q[0] - nx_, q[1] - ny_),
+            (p[0] - nx_, p[1] - ny_),
+            (p[0] + nx_, p[1] + ny_),
+        ];
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                poly,
+                BLACK.stroke_width(1),
+            )))
+            .map_err(|e| anyhow!("{e:?}"))?;
     }
     for (k, t) in data.traces.iter().enumerate() {
         let pts: Vec<(f64, f64)> = t.pos_m.iter().step_by(5).map(|p| (p[0], p[1])).collect();
-        chart.draw_series(std::iter::once(PathElement::new(pts, palette(k + 3).mix(0.8).stroke_width(1)))).map_err(|e| anyhow!("{e:?}"))?;
-    }
-    for (pts, color, label) in [(&b.columns, BLACK, "column"), (&b.elevators, RED, "elevator"), (&b.stairs, MAGENTA, "stairs")] {
         chart
-            .draw_series(pts.iter().map(|p| Cross::new((p[0], p[1]), 3, color.stroke_width(2))))
+            .draw_series(std::iter::once(PathElement::new(
+                pts,
+                palette(k + 3).mix(0.8).stroke_width(1),
+            )))
+            .map_err(|e| anyhow!("{e:?}"))?;
+    }
+    for (pts, color, label) in [
+        (&b.columns, BLACK, "column"),
+        (&b.elevators, RED, "elevator"),
+        (&b.stairs, MAGENTA, "stairs"),
+    ] {
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Cross::new((p[0], p[1]), 3, color.stroke_width(2))),
+            )
             .map_err(|e| anyhow!("{e:?}"))?
             .label(label)
             .legend(move |(x, y)| Cross::new((x, y), 3, color.stroke_width(2)));
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
     // Colour bar.
     let steps = 50;
     let mut cb = ChartBuilder::on(&bar)
@@ -177,11 +261,20 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
         .y_label_area_size(45)
         .build_cartesian_2d(0.0..1.0, lo..hi)
         .map_err(|e| anyhow!("{e:?}"))?;
-    cb.configure_mesh().disable_mesh().disable_x_axis().y_desc("µT").label_style(("sans-serif", 14)).draw().map_err(|e| anyhow!("{e:?}"))?;
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc("µT")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
     cb.draw_series((0..steps).map(|s| {
         let a = lo + (hi - lo) * s as f64 / steps as f64;
         let b2 = lo + (hi - lo) * (s + 1) as f64 / steps as f64;
-        Rectangle::new([(0.0, a), (1.0, b2)], colormap(s as f64 / steps as f64).mix(0.55).filled())
+        Rectangle::new(
+            [(0.0, a), (1.0, b2)],
+            colormap(s as f64 / steps as f64).mix(0.55).filled(),
+        )
     }))
     .map_err(|e| anyhow!("{e:?}"))?;
     root.present().map_err(|e| anyhow!("{e:?}"))?;
@@ -189,22 +282,51 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
 }
 
 /// True and predicted positions on the floor (PNG or SVG).
-pub fn trajectory(path: &Path, title: &str, truth: &[(f64, f64)], pred: &[(f64, f64)]) -> Result<()> {
+pub fn trajectory(
+    path: &Path,
+    title: &str,
+    truth: &[(f64, f64)],
+    pred: &[(f64, f64)],
+) -> Result<()> {
     register_font();
     let series = [
-        Series { label: "truth".into(), points: truth.to_vec() },
-        Series { label: "prediction".into(), points: pred.to_vec() },
+        Series {
+            label: "truth".into(),
+            points: truth.to_vec(),
+        },
+        Series {
+            label: "prediction".into(),
+            points: pred.to_vec(),
+        },
     ];
     let (x0, x1, y0, y1) = bounds(&series);
     let b = (x0, x1, y0, y1);
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
-        scatter(&SVGBackend::new(path, (800, 800)).into_drawing_area(), title, &series, b)
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+    {
+        scatter(
+            &SVGBackend::new(path, (800, 800)).into_drawing_area(),
+            title,
+            &series,
+            b,
+        )
     } else {
-        scatter(&BitMapBackend::new(path, (800, 800)).into_drawing_area(), title, &series, b)
+        scatter(
+            &BitMapBackend::new(path, (800, 800)).into_drawing_area(),
+            title,
+            &series,
+            b,
+        )
     }
 }
 
-fn scatter<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, series: &[Series], b: (f64, f64, f64, f64)) -> Result<()>
+fn scatter<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    series: &[Series],
+    b: (f64, f64, f64, f64),
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -216,7 +338,12 @@ where
         .y_label_area_size(45)
         .build_cartesian_2d(b.0..b.1, b.2..b.3)
         .map_err(|e| anyhow!("{e:?}"))?;
-    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
     for (i, s) in series.iter().enumerate() {
         let c = palette(i);
         chart
@@ -225,7 +352,12 @@ where
             .label(s.label.clone())
             .legend(move |(x, y)| Circle::new((x, y), 3, c.filled()));
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(|e| anyhow!("{e:?}"))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e:?}"))?;
     area.present().map_err(|e| anyhow!("{e:?}"))?;
     Ok(())
 }

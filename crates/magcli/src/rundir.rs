@@ -8,8 +8,13 @@ use serde_json::{Value, json};
 
 /// Git commit of the working directory, when git and a repository are there.
 pub fn git_commit() -> Option<String> {
-    let out = std::process::Command::new("git").args(["rev-parse", "--short=12", "HEAD"]).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
 /// The versions block of run records.
@@ -22,7 +27,13 @@ pub fn versions() -> Value {
 }
 
 /// Writes `run.json` in `dir` (atomically).
-pub fn write_record(dir: &Path, command: &str, settings: Value, seed: u64, data: Value) -> Result<()> {
+pub fn write_record(
+    dir: &Path,
+    command: &str,
+    settings: Value,
+    seed: u64,
+    data: Value,
+) -> Result<()> {
     let record = json!({
         "command": command,
         "argv": std::env::args().collect::<Vec<_>>(),
@@ -38,12 +49,17 @@ pub fn write_record(dir: &Path, command: &str, settings: Value, seed: u64, data:
 /// Writes pretty JSON atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value)?;
-    magcore::cache::write_atomic(path, format!("{text}\n").as_bytes()).with_context(|| format!("writing {}", path.display()))
+    magcore::cache::write_atomic(path, format!("{text}\n").as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Appends a line to `dir/log.txt` (best effort: a log line never fails a run).
 pub fn log(dir: &Path, line: &str) {
-    if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("log.txt")) {
+    if let Ok(mut f) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("log.txt"))
+    {
         let _ = writeln!(f, "{line}");
     }
 }

@@ -71,7 +71,8 @@ pub struct ExperimentFile {
 impl ExperimentFile {
     /// Reads and checks a TOML file; unknown keys are errors naming the key.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| usage(format!("--config {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| usage(format!("--config {}: {e}", path.display())))?;
         toml::from_str(&text).map_err(|e| usage(format!("--config {}: {e}", path.display())))
     }
 
@@ -92,5 +93,9 @@ where
 
 /// Splits a comma-separated list, trimming blanks.
 pub fn list(v: &str) -> Vec<String> {
-    v.split(',').map(str::trim).filter(|s| !s.is_empty()).map(String::from).collect()
+    v.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect()
 }

@@ -18,106 +18,80 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use magcore::floorplan::WalkableGrid;
-use magcore::gravity::{GravityConfig, estimate_up};
+use magcore::gravity::GravityConfig;
 use magcore::io::{ReadOptions, read};
-use magcore::magmap::{MagMap, MagMapConfig, map_features};
-use magcore::metrics::mean_position_guess;
-use magcore::particle::{OffsetPrior, ParticleConfig, TrajectoryMetrics, run, trajectory_metrics};
-use magcore::pdr::{PdrConfig, calibrate, detect_steps, wrap_pi};
+use magcore::magmap::{MagMap, MagMapConfig};
+use magcore::particle::{
+    EvalConfig, Floor, ParticleConfig, TraceFeatures, TrajectoryMetrics, trajectory_metrics,
+};
+use magcore::pdr::{PdrConfig, detect_steps, wrap_pi};
 use magcore::split::Split;
 use magcore::synth::{Preset, generate};
 use magcore::trace::Trace;
 
-/// Pooled metrics over the test traces of one floor and one variant.
+/// Sample-weighted mean error over traces (dead reckoning).
 #[derive(Default)]
 struct Pool {
     n: usize,
     sum: f64,
-    fix_n: usize,
-    fix_sum: f64,
-    cov_n: usize,
-    cov_sum: f64,
-    ttff: Vec<f64>,
-    traces: usize,
 }
 
 impl Pool {
     fn add(&mut self, m: &TrajectoryMetrics) {
-        self.traces += 1;
         self.n += m.samples;
         self.sum += m.mean_m * m.samples as f64;
-        if let (Some(t), Some(a)) = (m.ttff_s, m.after_fix_mean_m) {
-            self.ttff.push(t);
-            self.fix_n += m.after_fix_samples;
-            self.fix_sum += a * m.after_fix_samples as f64;
-        }
-        if let Some(c) = m.covered_mean_m {
-            self.cov_n += m.covered_samples;
-            self.cov_sum += c * m.covered_samples as f64;
-        }
     }
     fn mean(&self) -> f64 {
         self.sum / self.n.max(1) as f64
     }
-    fn fix(&self) -> f64 {
-        self.fix_sum / self.fix_n.max(1) as f64
-    }
-    fn cov(&self) -> f64 {
-        self.cov_sum / self.cov_n.max(1) as f64
-    }
-    fn ttff_median(&self) -> Option<f64> {
-        let mut t = self.ttff.clone();
-        t.sort_by(f64::total_cmp);
-        t.get(t.len() / 2).copied()
-    }
 }
 
-struct Prepared {
-    up: Vec<nalgebra::Vector3<f64>>,
-    feats: Vec<Vec<f64>>,
-}
-
-fn prepare(t: &Trace) -> magcore::Result<Prepared> {
-    let up = estimate_up(&GravityConfig::default(), t)?;
-    let feats = map_features(t, &up)?
-        .into_iter()
-        .map(|f| f.to_vec())
-        .collect();
-    Ok(Prepared { up, feats })
-}
+type Prepared = TraceFeatures;
 
 fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<()> {
     let t_start = Instant::now();
     let split = Split::by_fraction(traces.len(), 0.7, 0.0, 0)?;
-    let prepared: Vec<Prepared> = traces.iter().map(prepare).collect::<magcore::Result<_>>()?;
-    let train: Vec<&Trace> = split.train.iter().map(|&i| &traces[i]).collect();
-    let pdr_cfg = PdrConfig::default();
-    let cal = calibrate(&pdr_cfg, &train)?;
-    let t_map = Instant::now();
-    let ups: Vec<Vec<nalgebra::Vector3<f64>>> = split
-        .train
+    let prepared: Vec<Prepared> = traces
         .iter()
-        .map(|&i| prepared[i].up.clone())
-        .collect();
-    let map_cfg = MagMapConfig {
-        bandwidth_m: env_f64("PF_BW", 1.0),
-        ..MagMapConfig::default()
+        .map(|t| TraceFeatures::compute(&GravityConfig::default(), t))
+        .collect::<magcore::Result<_>>()?;
+    let pdr_cfg = PdrConfig::default();
+    let noise = env_f64("PF_NOISE", 1.0);
+    let base = EvalConfig {
+        particle: ParticleConfig {
+            n_particles: particles,
+            likelihood_power: env_f64("PF_LP", 0.5),
+            offmap_penalty: env_f64("PF_PENALTY", 0.01),
+            noise: vec![noise, noise],
+            ..ParticleConfig::default()
+        },
+        pdr: pdr_cfg.clone(),
+        map: MagMapConfig {
+            bandwidth_m: env_f64("PF_BW", 1.0),
+            ..MagMapConfig::default()
+        },
+        walkable_radius_m: env_f64("PF_RADIUS", 3.0),
+        ..EvalConfig::default()
     };
-    let map = MagMap::from_traces(&map_cfg, &train, &ups)?;
+    let t_map = Instant::now();
+    let floor = Floor::build(&base, traces, &prepared, &split.train)?;
     let map_s = t_map.elapsed().as_secs_f64();
-    let train_pos: Vec<[f64; 2]> = train.iter().flat_map(|t| t.pos_m.iter().copied()).collect();
-    let walk = WalkableGrid::from_positions(&train_pos, 0.5, env_f64("PF_RADIUS", 3.0))?;
-    let cover = WalkableGrid::from_positions(&train_pos, 0.25, 3.0)?;
+    let (map, walk, cover, cal) = (
+        &floor.map,
+        &floor.walkable,
+        &floor.cover,
+        &floor.calibration,
+    );
+    let train_pos = &floor.train_pos;
     println!(
-        "\n## {name}: {} traces ({} train / {} test), {:.0} train samples; map {}x{} cells built in {:.3} s; walkable {:.0} m²",
+        "\n## {name}: {} traces ({} train / {} test), {:.0} train samples; map, grid and calibration built in {:.3} s ({}x{} map cells); walkable {:.0} m²",
         traces.len(),
         split.train.len(),
         split.test.len(),
         train_pos.len(),
+        map_s,
         map.nx,
         map.ny,
-        map_s,
         walk.area_m2()
     );
     println!(
@@ -128,7 +102,6 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
     );
     // Diagnostics: how well does the map predict test features at the true positions?
     let (mut r2, mut r2_cov, mut n_all, mut n_cov) = ([0.0; 2], [0.0; 2], 0usize, 0usize);
-    let mut test_truth = Vec::new();
     for &i in &split.test {
         let t = &traces[i];
         for (p, f) in t.pos_m.iter().zip(&prepared[i].feats) {
@@ -143,7 +116,6 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
             n_all += 1;
             n_cov += usize::from(covered);
         }
-        test_truth.extend(t.pos_m.iter().copied());
     }
     let sd = |c: usize| map.prior_var[c].sqrt();
     println!(
@@ -275,47 +247,29 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         field_structure(traces, &prepared, &pdr_cfg);
         time_shift_scan(traces, &prepared, &split)?;
     }
-    let guess = mean_position_guess(&train_pos, &test_truth)?;
-    let noise = env_f64("PF_NOISE", 1.0);
-    let base = ParticleConfig {
-        n_particles: particles,
-        length_scale: cal.length_scale,
-        likelihood_power: env_f64("PF_LP", 0.5),
-        offmap_penalty: env_f64("PF_PENALTY", 0.01),
-        noise: vec![noise, noise],
-        ..ParticleConfig::default()
-    };
-    let mut variants: Vec<(&str, ParticleConfig)> = vec![
-        (
-            "learned offset",
-            ParticleConfig {
-                offset_prior: OffsetPrior::Normal {
-                    mean_rad: cal.offset_rad,
-                    sd_rad: cal.spread_rad.max(0.1),
-                },
-                ..base.clone()
-            },
-        ),
+    let mut variants: Vec<(&str, EvalConfig)> = vec![
+        ("learned offset", base.clone()),
         (
             "learned offset + bias",
-            ParticleConfig {
-                offset_prior: OffsetPrior::Normal {
-                    mean_rad: cal.offset_rad,
-                    sd_rad: cal.spread_rad.max(0.1),
+            EvalConfig {
+                particle: ParticleConfig {
+                    bias_sd: vec![2.0, 2.0],
+                    ..base.particle.clone()
                 },
-                bias_sd: vec![2.0, 2.0],
                 ..base.clone()
             },
         ),
-        ("uniform offset", base.clone()),
+        (
+            "uniform offset",
+            EvalConfig {
+                learned_offset: false,
+                ..base.clone()
+            },
+        ),
         (
             "tracking: true start ±2 m, learned offset",
-            ParticleConfig {
-                offset_prior: OffsetPrior::Normal {
-                    mean_rad: cal.offset_rad,
-                    sd_rad: cal.spread_rad.max(0.1),
-                },
-                start: Some([0.0, 0.0, 2.0]),
+            EvalConfig {
+                start_from_truth_sd_m: Some(2.0),
                 ..base.clone()
             },
         ),
@@ -327,57 +281,30 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         "\n| {name} | online overall m | online after fix m | online covered m | smoothed overall m | smoothed covered m | converged | median TTFF s | offset err ° |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
-    println!("| mean-position guess | {:.2} | | | | | | | |", guess.mae_m);
-    for (vname, cfg) in &variants {
-        let (mut on, mut sm) = (Pool::default(), Pool::default());
-        let mut off_err = Vec::new();
-        for (k, &i) in split.test.iter().enumerate() {
-            let t = &traces[i];
-            let steps = detect_steps(&pdr_cfg, t)?;
-            let cfg = ParticleConfig {
-                seed: k as u64,
-                start: cfg.start.map(|s| [t.pos_m[0][0], t.pos_m[0][1], s[2]]),
-                ..cfg.clone()
-            };
-            let out = run(&cfg, &map, &walk, &steps, &prepared[i].feats, None)?;
-            let covered: Vec<bool> = t
-                .pos_m
-                .iter()
-                .map(|p| cover.is_walkable(p[0], p[1]))
-                .collect();
-            on.add(&trajectory_metrics(
-                &t.t_s,
-                &out.online_m,
-                &t.pos_m,
-                Some(&covered),
-                5.0,
-                5.0,
-            )?);
-            sm.add(&trajectory_metrics(
-                &t.t_s,
-                &out.smoothed_m,
-                &t.pos_m,
-                Some(&covered),
-                5.0,
-                5.0,
-            )?);
-            if let Some((true_off, _, _, _)) = magcore::pdr::trace_offset(&steps, t) {
-                off_err.push(wrap_pi(out.offset_rad - true_off).abs().to_degrees());
-            }
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    for (k, (vname, cfg)) in variants.iter().enumerate() {
+        let s = floor
+            .localise(cfg, traces, &prepared, &split.test, |_| {})?
+            .summary;
+        if k == 0 {
+            println!(
+                "| mean-position guess | {:.2} | | | | | | | |",
+                s.mean_guess_mae_m
+            );
         }
-        off_err.sort_by(f64::total_cmp);
         println!(
-            "| PF {vname} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {}/{} | {} | {:.1} |",
-            on.mean(),
-            on.fix(),
-            on.cov(),
-            sm.mean(),
-            sm.cov(),
-            on.ttff.len(),
-            on.traces,
-            on.ttff_median()
+            "| PF {vname} | {:.2} | {} | {} | {:.2} | {} | {}/{} | {} | {} |",
+            s.pf_online_mae_m,
+            f(s.pf_online_after_fix_mae_m),
+            f(s.pf_online_covered_mae_m),
+            s.pf_smoothed_mae_m,
+            f(s.pf_smoothed_covered_mae_m),
+            s.converged_traces,
+            s.test_traces,
+            s.ttff_median_s
                 .map_or("-".to_string(), |t| format!("{t:.1}")),
-            off_err.get(off_err.len() / 2).copied().unwrap_or(f64::NAN),
+            s.offset_error_median_deg
+                .map_or("-".to_string(), |t| format!("{t:.1}")),
         );
     }
     println!("({name}: {:.1} s)", t_start.elapsed().as_secs_f64());

@@ -54,8 +54,10 @@ pub fn to_bytes(traces: &[Trace]) -> Result<Vec<u8>> {
             })
             .collect(),
     };
-    let json = serde_json::to_vec(&header).map_err(|e| Error::data("", format!("cache header: {e}")))?;
-    let mut out = Vec::with_capacity(16 + json.len() + traces.iter().map(|t| t.len() * 64).sum::<usize>());
+    let json =
+        serde_json::to_vec(&header).map_err(|e| Error::data("", format!("cache header: {e}")))?;
+    let mut out =
+        Vec::with_capacity(16 + json.len() + traces.iter().map(|t| t.len() * 64).sum::<usize>());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&(json.len() as u64).to_le_bytes());
     out.extend_from_slice(&json);
@@ -104,32 +106,64 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8]> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or_else(|| {
-            Error::data(self.path, format!("cache truncated at byte {} (needs {} more bytes)", self.pos, n))
-        })?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.bytes.len())
+            .ok_or_else(|| {
+                Error::data(
+                    self.path,
+                    format!(
+                        "cache truncated at byte {} (needs {} more bytes)",
+                        self.pos, n
+                    ),
+                )
+            })?;
         let s = &self.bytes[self.pos..end];
         self.pos = end;
         Ok(s)
     }
     fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
-        let b = self.take(n.checked_mul(8).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
-        Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect())
+        let b = self.take(
+            n.checked_mul(8)
+                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
+        )?;
+        Ok(b.chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect())
     }
     fn f32s(&mut self, n: usize) -> Result<Vec<f32>> {
-        let b = self.take(n.checked_mul(4).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
-        Ok(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+        let b = self.take(
+            n.checked_mul(4)
+                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
+        )?;
+        Ok(b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
     }
     fn v3(&mut self, n: usize) -> Result<Vec<Vector3<f64>>> {
-        let v = self.f32s(n.checked_mul(3).ok_or_else(|| Error::data(self.path, "cache length overflow"))?)?;
-        Ok(v.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)).collect())
+        let v = self.f32s(
+            n.checked_mul(3)
+                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
+        )?;
+        Ok(v.chunks_exact(3)
+            .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64))
+            .collect())
     }
 }
 
 /// Parses bytes written by [`to_bytes`]; `path` is only used in error messages.
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
-    let mut r = Reader { bytes, pos: 0, path };
+    let mut r = Reader {
+        bytes,
+        pos: 0,
+        path,
+    };
     if r.take(8)? != MAGIC {
-        return Err(Error::data(path, "not a magloc trace cache (bad magic bytes); delete it to regenerate"));
+        return Err(Error::data(
+            path,
+            "not a magloc trace cache (bad magic bytes); delete it to regenerate",
+        ));
     }
     let hl = r.take(8)?;
     let hl = u64::from_le_bytes([hl[0], hl[1], hl[2], hl[3], hl[4], hl[5], hl[6], hl[7]]) as usize;
@@ -138,7 +172,10 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
     if header.version != CACHE_VERSION {
         return Err(Error::data(
             path,
-            format!("cache format version {} but this build reads {CACHE_VERSION}", header.version),
+            format!(
+                "cache format version {} but this build reads {CACHE_VERSION}",
+                header.version
+            ),
         ));
     }
     let mut traces = Vec::with_capacity(header.traces.len());
@@ -150,27 +187,52 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
         let gyro_rads = if e.gyro { Some(r.v3(n)?) } else { None };
         let pos = r.f64s(n * 2)?;
         let pos_m = pos.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-        let z_m = if e.z { Some(r.f32s(n)?.into_iter().map(f64::from).collect()) } else { None };
+        let z_m = if e.z {
+            Some(r.f32s(n)?.into_iter().map(f64::from).collect())
+        } else {
+            None
+        };
         let world_from_device = if e.attitude {
             let q = r.f32s(n * 4)?;
             Some(
                 q.chunks_exact(4)
                     .map(|c| {
-                        UnitQuaternion::from_quaternion(Quaternion::new(c[3] as f64, c[0] as f64, c[1] as f64, c[2] as f64))
+                        UnitQuaternion::from_quaternion(Quaternion::new(
+                            c[3] as f64,
+                            c[0] as f64,
+                            c[1] as f64,
+                            c[2] as f64,
+                        ))
                     })
                     .collect(),
             )
         } else {
             None
         };
-        let t = Trace { meta: e.meta, rate_hz: e.rate_hz, t_s, mag_ut, acc_ms2, gyro_rads, pos_m, z_m, world_from_device };
+        let t = Trace {
+            meta: e.meta,
+            rate_hz: e.rate_hz,
+            t_s,
+            mag_ut,
+            acc_ms2,
+            gyro_rads,
+            pos_m,
+            z_m,
+            world_from_device,
+        };
         t.validate()
             .and_then(|()| check_optional_streams(&t))
             .map_err(|err| Error::data(path, format!("cache holds an invalid trace: {err}")))?;
         traces.push(t);
     }
     if r.pos != bytes.len() {
-        return Err(Error::data(path, format!("{} trailing bytes after the last trace", bytes.len() - r.pos)));
+        return Err(Error::data(
+            path,
+            format!(
+                "{} trailing bytes after the last trace",
+                bytes.len() - r.pos
+            ),
+        ));
     }
     Ok(traces)
 }
@@ -178,17 +240,32 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
 /// Checks what [`Trace::validate`] leaves out: finite times, gyroscope, heights and
 /// attitudes (a zero quaternion in the file normalises to NaN).
 fn check_optional_streams(t: &Trace) -> Result<()> {
-    let bad = |what: &str, i: usize| Err(Error::data(&t.meta.source, format!("{what} sample {i} is not finite")));
+    let bad = |what: &str, i: usize| {
+        Err(Error::data(
+            &t.meta.source,
+            format!("{what} sample {i} is not finite"),
+        ))
+    };
     if let Some(i) = t.t_s.iter().position(|x| !x.is_finite()) {
         return bad("time", i);
     }
-    if let Some(i) = t.gyro_rads.iter().flatten().position(|v| !v.iter().all(|x| x.is_finite())) {
+    if let Some(i) = t
+        .gyro_rads
+        .iter()
+        .flatten()
+        .position(|v| !v.iter().all(|x| x.is_finite()))
+    {
         return bad("gyroscope", i);
     }
     if let Some(i) = t.z_m.iter().flatten().position(|x| !x.is_finite()) {
         return bad("height", i);
     }
-    if let Some(i) = t.world_from_device.iter().flatten().position(|q| !q.coords.iter().all(|x| x.is_finite())) {
+    if let Some(i) = t
+        .world_from_device
+        .iter()
+        .flatten()
+        .position(|q| !q.coords.iter().all(|x| x.is_finite()))
+    {
         return bad("attitude", i);
     }
     Ok(())
@@ -196,9 +273,15 @@ fn check_optional_streams(t: &Trace) -> Result<()> {
 
 /// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let res = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -231,7 +314,11 @@ mod tests {
     fn trace() -> Trace {
         let n = 5;
         Trace {
-            meta: TraceMeta { dataset: "t".into(), trial: "1".into(), ..Default::default() },
+            meta: TraceMeta {
+                dataset: "t".into(),
+                trial: "1".into(),
+                ..Default::default()
+            },
             rate_hz: 50.0,
             t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
             mag_ut: (0..n).map(|i| Vector3::new(i as f64, 2.0, -3.5)).collect(),
@@ -246,14 +333,20 @@ mod tests {
     #[test]
     fn cache_round_trip_keeps_traces() {
         let t = trace();
-        let back = from_bytes(&to_bytes(std::slice::from_ref(&t)).unwrap(), Path::new("x")).unwrap();
+        let back =
+            from_bytes(&to_bytes(std::slice::from_ref(&t)).unwrap(), Path::new("x")).unwrap();
         assert_eq!(back.len(), 1);
         assert_eq!(back[0].pos_m, t.pos_m);
         assert_eq!(back[0].t_s, t.t_s);
         // Sensor streams are stored as f32.
-        let close = |a: &[Vector3<f64>], b: &[Vector3<f64>]| a.iter().zip(b).all(|(x, y)| (x - y).norm() < 1e-6);
+        let close = |a: &[Vector3<f64>], b: &[Vector3<f64>]| {
+            a.iter().zip(b).all(|(x, y)| (x - y).norm() < 1e-6)
+        };
         assert!(close(&back[0].mag_ut, &t.mag_ut));
-        assert!(close(back[0].gyro_rads.as_ref().unwrap(), t.gyro_rads.as_ref().unwrap()));
+        assert!(close(
+            back[0].gyro_rads.as_ref().unwrap(),
+            t.gyro_rads.as_ref().unwrap()
+        ));
     }
 
     #[test]
@@ -261,12 +354,20 @@ mod tests {
         let mut t = trace();
         t.gyro_rads.as_mut().unwrap()[2].y = f64::NAN;
         let bytes = to_bytes(std::slice::from_ref(&t)).unwrap();
-        let e = from_bytes(&bytes, Path::new("c.bin")).unwrap_err().to_string();
-        assert!(e.contains("c.bin") && e.contains("gyroscope sample 2 is not finite"), "{e}");
+        let e = from_bytes(&bytes, Path::new("c.bin"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("c.bin") && e.contains("gyroscope sample 2 is not finite"),
+            "{e}"
+        );
         let mut t = trace();
-        t.world_from_device.as_mut().unwrap()[1] = UnitQuaternion::new_unchecked(Quaternion::new(0.0, 0.0, 0.0, 0.0));
+        t.world_from_device.as_mut().unwrap()[1] =
+            UnitQuaternion::new_unchecked(Quaternion::new(0.0, 0.0, 0.0, 0.0));
         let bytes = to_bytes(std::slice::from_ref(&t)).unwrap();
-        let e = from_bytes(&bytes, Path::new("c.bin")).unwrap_err().to_string();
+        let e = from_bytes(&bytes, Path::new("c.bin"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("attitude sample 1 is not finite"), "{e}");
     }
 
@@ -274,7 +375,10 @@ mod tests {
     fn truncated_cache_is_an_error_at_every_length() {
         let bytes = to_bytes(&[trace()]).unwrap();
         for cut in 0..bytes.len() {
-            assert!(from_bytes(&bytes[..cut], Path::new("x")).is_err(), "cut at {cut}");
+            assert!(
+                from_bytes(&bytes[..cut], Path::new("x")).is_err(),
+                "cut at {cut}"
+            );
         }
     }
 }

@@ -55,23 +55,42 @@ impl Error {
     }
 
     /// Builds a [`Error::Parse`].
-    pub fn parse(path: impl Into<PathBuf>, line: u64, expected: impl Into<String>, found: &str) -> Self {
-        Error::Parse { path: path.into(), line, expected: expected.into(), found: Self::snippet(found) }
+    pub fn parse(
+        path: impl Into<PathBuf>,
+        line: u64,
+        expected: impl Into<String>,
+        found: &str,
+    ) -> Self {
+        Error::Parse {
+            path: path.into(),
+            line,
+            expected: expected.into(),
+            found: Self::snippet(found),
+        }
     }
 
     /// Builds a [`Error::Data`].
     pub fn data(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        Error::Data { path: path.into(), message: message.into() }
+        Error::Data {
+            path: path.into(),
+            message: message.into(),
+        }
     }
 
     /// Builds a [`Error::Io`].
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     /// Builds a [`Error::Config`].
     pub fn config(key: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Config { key: key.into(), message: message.into() }
+        Error::Config {
+            key: key.into(),
+            message: message.into(),
+        }
     }
 }
 

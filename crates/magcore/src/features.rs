@@ -42,7 +42,10 @@ impl std::str::FromStr for FeatureSet {
         match s {
             "raw" => Ok(FeatureSet::Raw),
             "inv" => Ok(FeatureSet::Inv),
-            other => Err(Error::config("features", format!("`{other}` is not one of: inv, raw"))),
+            other => Err(Error::config(
+                "features",
+                format!("`{other}` is not one of: inv, raw"),
+            )),
         }
     }
 }
@@ -84,10 +87,21 @@ impl FeatureMatrix {
 /// let f = compute(FeatureSet::Inv, &m, &g).unwrap();
 /// assert!((f.channel(1)[0] + 49.0).abs() < 1e-5); // Mg: upward component
 /// ```
-pub fn compute(set: FeatureSet, mag_ut: &[Vector3<f64>], g_up: &[Vector3<f64>]) -> Result<FeatureMatrix> {
+pub fn compute(
+    set: FeatureSet,
+    mag_ut: &[Vector3<f64>],
+    g_up: &[Vector3<f64>],
+) -> Result<FeatureMatrix> {
     let n = mag_ut.len();
     if set == FeatureSet::Inv && g_up.len() != n {
-        return Err(Error::data("", format!("{} magnetometer samples but {} gravity samples", n, g_up.len())));
+        return Err(Error::data(
+            "",
+            format!(
+                "{} magnetometer samples but {} gravity samples",
+                n,
+                g_up.len()
+            ),
+        ));
     }
     let channels = set.channels();
     let mut data = vec![0f32; channels * n];
@@ -106,5 +120,9 @@ pub fn compute(set: FeatureSet, mag_ut: &[Vector3<f64>], g_up: &[Vector3<f64>]) 
             }
         }
     }
-    Ok(FeatureMatrix { channels, n_samples: n, data })
+    Ok(FeatureMatrix {
+        channels,
+        n_samples: n,
+        data,
+    })
 }

@@ -25,7 +25,10 @@ impl Normalizer {
     pub fn fit(set: &SequenceSet, train: &[usize]) -> Result<Self> {
         let c = set.channels();
         if train.is_empty() || c == 0 {
-            return Err(Error::data("", "cannot fit normalisation on an empty training set"));
+            return Err(Error::data(
+                "",
+                "cannot fit normalisation on an empty training set",
+            ));
         }
         let mut sum = vec![0f64; c];
         let mut sq = vec![0f64; c];
@@ -55,7 +58,11 @@ impl Normalizer {
         let guard = |x: f64| if x > 1e-9 { x } else { 1.0 };
         Ok(Normalizer {
             feat_mean: sum.iter().map(|s| (s / n) as f32).collect(),
-            feat_std: sum.iter().zip(&sq).map(|(s, q)| guard(sd(*s, *q)) as f32).collect(),
+            feat_std: sum
+                .iter()
+                .zip(&sq)
+                .map(|(s, q)| guard(sd(*s, *q)) as f32)
+                .collect(),
             pos_mean: [psum[0] / n, psum[1] / n],
             pos_std: [guard(sd(psum[0], psq[0])), guard(sd(psum[1], psq[1]))],
         })
@@ -66,7 +73,11 @@ impl Normalizer {
         if f.channels != self.feat_mean.len() {
             return Err(Error::data(
                 "",
-                format!("features have {} channels, normalisation expects {}", f.channels, self.feat_mean.len()),
+                format!(
+                    "features have {} channels, normalisation expects {}",
+                    f.channels,
+                    self.feat_mean.len()
+                ),
             ));
         }
         let n = f.n_samples;
@@ -86,12 +97,18 @@ impl Normalizer {
 
     /// Position to normalised network target.
     pub fn pos_to_target(&self, p: [f64; 2]) -> [f32; 2] {
-        [((p[0] - self.pos_mean[0]) / self.pos_std[0]) as f32, ((p[1] - self.pos_mean[1]) / self.pos_std[1]) as f32]
+        [
+            ((p[0] - self.pos_mean[0]) / self.pos_std[0]) as f32,
+            ((p[1] - self.pos_mean[1]) / self.pos_std[1]) as f32,
+        ]
     }
 
     /// Normalised network output to position in metres.
     pub fn target_to_pos(&self, t: [f32; 2]) -> [f64; 2] {
-        [t[0] as f64 * self.pos_std[0] + self.pos_mean[0], t[1] as f64 * self.pos_std[1] + self.pos_mean[1]]
+        [
+            t[0] as f64 * self.pos_std[0] + self.pos_mean[0],
+            t[1] as f64 * self.pos_std[1] + self.pos_mean[1],
+        ]
     }
 }
 
@@ -103,7 +120,16 @@ mod tests {
     fn normalised_training_features_have_zero_mean_unit_std() {
         let mut s = SequenceSet::default();
         let data: Vec<f32> = (0..20).map(|i| (i * i) as f32).collect();
-        s.push("a", FeatureMatrix { channels: 2, n_samples: 10, data }, vec![[1.0, 2.0]; 10]).unwrap();
+        s.push(
+            "a",
+            FeatureMatrix {
+                channels: 2,
+                n_samples: 10,
+                data,
+            },
+            vec![[1.0, 2.0]; 10],
+        )
+        .unwrap();
         let nz = Normalizer::fit(&s, &[0]).unwrap();
         nz.apply_set(&mut s).unwrap();
         let c0 = s.features[0].channel(0);

@@ -85,7 +85,10 @@ impl Trace {
 
     /// Length of the ground-truth path in the (x, y) plane, metres.
     pub fn distance_m(&self) -> f64 {
-        self.pos_m.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+        self.pos_m
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum()
     }
 
     /// Checks that every per-sample vector has the trace's length and that values are finite.
@@ -94,7 +97,10 @@ impl Trace {
         let src = self.meta.source.clone();
         let check = |name: &str, len: usize| -> Result<()> {
             if len != n {
-                return Err(Error::data(&src, format!("{name} has {len} samples, time has {n}")));
+                return Err(Error::data(
+                    &src,
+                    format!("{name} has {len} samples, time has {n}"),
+                ));
             }
             Ok(())
         };
@@ -111,17 +117,33 @@ impl Trace {
             check("world_from_device", q.len())?;
         }
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
-            return Err(Error::data(&src, format!("rate {} Hz is not a positive number", self.rate_hz)));
+            return Err(Error::data(
+                &src,
+                format!("rate {} Hz is not a positive number", self.rate_hz),
+            ));
         }
         let finite3 = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
         if let Some(i) = self.mag_ut.iter().position(|v| !finite3(v)) {
-            return Err(Error::data(&src, format!("magnetometer sample {i} is not finite")));
+            return Err(Error::data(
+                &src,
+                format!("magnetometer sample {i} is not finite"),
+            ));
         }
         if let Some(i) = self.acc_ms2.iter().position(|v| !finite3(v)) {
-            return Err(Error::data(&src, format!("accelerometer sample {i} is not finite")));
+            return Err(Error::data(
+                &src,
+                format!("accelerometer sample {i} is not finite"),
+            ));
         }
-        if let Some(i) = self.pos_m.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-            return Err(Error::data(&src, format!("position sample {i} is not finite")));
+        if let Some(i) = self
+            .pos_m
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(Error::data(
+                &src,
+                format!("position sample {i} is not finite"),
+            ));
         }
         Ok(())
     }
@@ -138,7 +160,10 @@ impl Trace {
             gyro_rads: self.gyro_rads.as_ref().map(|g| g[range.clone()].to_vec()),
             pos_m: self.pos_m[range.clone()].to_vec(),
             z_m: self.z_m.as_ref().map(|z| z[range.clone()].to_vec()),
-            world_from_device: self.world_from_device.as_ref().map(|q| q[range.clone()].to_vec()),
+            world_from_device: self
+                .world_from_device
+                .as_ref()
+                .map(|q| q[range.clone()].to_vec()),
         }
     }
 }

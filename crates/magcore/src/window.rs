@@ -19,7 +19,10 @@ pub struct WindowConfig {
 
 impl Default for WindowConfig {
     fn default() -> Self {
-        WindowConfig { len: 200, stride: 10 }
+        WindowConfig {
+            len: 200,
+            stride: 10,
+        }
     }
 }
 
@@ -37,7 +40,11 @@ impl WindowConfig {
 
     /// Number of windows in a trace of `n` samples: `(n - len) / stride + 1`, or 0.
     pub fn count(self, n: usize) -> usize {
-        if n < self.len || self.stride == 0 { 0 } else { (n - self.len) / self.stride + 1 }
+        if n < self.len || self.stride == 0 {
+            0
+        } else {
+            (n - self.len) / self.stride + 1
+        }
     }
 
     /// Last-sample indices of the windows in a trace of `n` samples.
@@ -84,15 +91,31 @@ impl SequenceSet {
     }
 
     /// Adds one trace's features and positions.
-    pub fn push(&mut self, id: impl Into<String>, features: FeatureMatrix, positions: Vec<[f64; 2]>) -> Result<()> {
+    pub fn push(
+        &mut self,
+        id: impl Into<String>,
+        features: FeatureMatrix,
+        positions: Vec<[f64; 2]>,
+    ) -> Result<()> {
         if features.n_samples != positions.len() {
             return Err(Error::data(
                 "",
-                format!("{} feature samples but {} positions", features.n_samples, positions.len()),
+                format!(
+                    "{} feature samples but {} positions",
+                    features.n_samples,
+                    positions.len()
+                ),
             ));
         }
         if !self.is_empty() && features.channels != self.channels() {
-            return Err(Error::data("", format!("{} channels, expected {}", features.channels, self.channels())));
+            return Err(Error::data(
+                "",
+                format!(
+                    "{} channels, expected {}",
+                    features.channels,
+                    self.channels()
+                ),
+            ));
         }
         self.trace_ids.push(id.into());
         self.features.push(features);
@@ -120,7 +143,9 @@ impl SequenceSet {
 
     /// Target (position at the last sample) of each window.
     pub fn targets(&self, refs: &[WindowRef]) -> Vec<[f64; 2]> {
-        refs.iter().map(|r| self.positions[r.trace][r.end]).collect()
+        refs.iter()
+            .map(|r| self.positions[r.trace][r.end])
+            .collect()
     }
 
     /// Writes the windows as a `[refs.len(), channels, len]` row-major buffer into `out`.
@@ -148,8 +173,13 @@ mod tests {
         let mut s = SequenceSet::default();
         for (id, n) in [("a", 10usize), ("b", 7)] {
             let data = (0..2 * n).map(|i| i as f32).collect();
-            let f = FeatureMatrix { channels: 2, n_samples: n, data };
-            s.push(id, f, (0..n).map(|i| [i as f64, 0.0]).collect()).unwrap();
+            let f = FeatureMatrix {
+                channels: 2,
+                n_samples: n,
+                data,
+            };
+            s.push(id, f, (0..n).map(|i| [i as f64, 0.0]).collect())
+                .unwrap();
         }
         s
     }
@@ -160,7 +190,10 @@ mod tests {
         let cfg = WindowConfig { len: 4, stride: 3 };
         let w = s.windows(cfg, None);
         assert_eq!(w.len(), cfg.count(10) + cfg.count(7));
-        assert!(w.iter().all(|r| r.end + 1 >= 4 && r.end < s.features[r.trace].n_samples));
+        assert!(
+            w.iter()
+                .all(|r| r.end + 1 >= 4 && r.end < s.features[r.trace].n_samples)
+        );
     }
 
     #[test]

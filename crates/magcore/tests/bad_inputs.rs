@@ -309,6 +309,11 @@ fn csv_cases() -> Vec<Case> {
             err(&[CSV, "median |m|", "µT"]),
         ),
         csv_case(
+            "csv_byte_order_mark",
+            format!("\u{feff}{ok}"),
+            repaired(&[("byte_order_marks_skipped", 1)], 1, 1),
+        ),
+        csv_case(
             "csv_non_utf8_byte",
             insert_byte(&ok, 7, 3, 0xff),
             err(&["walk.csv:7:", "UTF-8"]),
@@ -607,6 +612,19 @@ fn magpie_cases() -> Vec<Case> {
                 "numbers separated by spaces, tabs, commas or semicolons",
                 "end of part 1",
             ]),
+        ),
+        magpie_case(
+            "magpie_byte_order_mark",
+            0,
+            // the first row, glued to the mark, is not numeric: skipped as a header
+            |t| b(format!("\u{feff}{t}")),
+            repaired(&[("header_lines_skipped", 1)], 1, 1),
+        ),
+        magpie_case(
+            "magpie_line_of_separators_only",
+            0,
+            |t| b(set_line(t, 10, ",,;;\t,")),
+            err(&["Output_accel3.txt:10:", "4 columns: t x y z"]),
         ),
         magpie_case(
             "magpie_mixed_separators",

@@ -426,3 +426,26 @@ fn localizer_load_reports_the_same_errors() {
     let e = Localizer::load(&missing).unwrap_err().to_string();
     assert!(e.contains("no-such-run") && e.contains(META_FILE), "{e}");
 }
+
+/// With `MAGLOC_FUZZ_SEEDS=<dir>` set, writes the tiny valid artifact as a seed of the
+/// `artifact` fuzz target (`<dir>/artifact/valid`: weights, config and `auto` joined by the
+/// target's separator); otherwise does nothing.
+#[test]
+fn write_fuzz_seed_when_asked() {
+    let Some(root) = std::env::var_os("MAGLOC_FUZZ_SEEDS") else {
+        return;
+    };
+    let ok = valid_run();
+    let sep = b"\n--8<--\n".as_slice();
+    let seed = [
+        ok.weights.as_deref().unwrap(),
+        sep,
+        ok.config.as_deref().unwrap(),
+        sep,
+        b"auto",
+    ]
+    .concat();
+    let d = Path::new(&root).join("artifact");
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("valid"), seed).unwrap();
+}

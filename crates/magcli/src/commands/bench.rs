@@ -12,7 +12,11 @@ use crate::exit::usage;
 pub fn run(a: &BenchArgs) -> Result<()> {
     // burn's CPU backend sizes its rayon pool from RAYON_NUM_THREADS when the pool starts;
     // setting the variable in-process needs `unsafe`, so re-run ourselves with it set.
-    if std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse::<usize>().ok()) != Some(a.threads) {
+    if std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        != Some(a.threads)
+    {
         if a.threads == 0 {
             return Err(usage("--threads must be at least 1"));
         }
@@ -28,14 +32,21 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         }
         anyhow::bail!("magcli bench failed ({status})");
     }
-    let arch = MagNetArch::preset(&a.model).ok_or_else(|| usage(format!("--model `{}` is not one of: s, xl", a.model)))?;
+    let arch = MagNetArch::preset(&a.model)
+        .ok_or_else(|| usage(format!("--model `{}` is not one of: s, xl", a.model)))?;
     let imp = match a.conv.as_str() {
         "sparse" => ConvImpl::Sparse,
         "burn" => ConvImpl::Burn,
-        other => return Err(usage(format!("--conv `{other}` is not one of: sparse, burn"))),
+        other => {
+            return Err(usage(format!(
+                "--conv `{other}` is not one of: sparse, burn"
+            )));
+        }
     };
     if a.channels == 0 || a.window == 0 || !(a.seconds >= 0.0) || !(a.warmup >= 0.0) {
-        return Err(usage("--channels and --window must be positive, --seconds and --warmup >= 0"));
+        return Err(usage(
+            "--channels and --window must be positive, --seconds and --warmup >= 0",
+        ));
     }
     let r = bench_magnet(&arch, a.channels, a.window, imp, a.seconds, a.warmup);
     let mut v = serde_json::to_value(&r)?;

@@ -14,14 +14,20 @@ use crate::settings::parse;
 
 /// Runs `magcli eval`.
 pub fn run(a: &EvalArgs) -> Result<()> {
-    let loc = Localizer::load(&a.model).with_context(|| format!("loading model {}", a.model.display()))?;
+    let loc = Localizer::load(&a.model)
+        .with_context(|| format!("loading model {}", a.model.display()))?;
     if let Some(f) = &a.features {
         loc.check_features(parse::<FeatureSet>("--features", f)?)?;
     }
     let rot: RotationSpec = parse("--rotation", &a.rotation)?;
-    let text = std::fs::read_to_string(a.model.join(JOB_FILE))
-        .map_err(|e| usage(format!("--model {}: no {JOB_FILE} ({e}); was it written by magcli train?", a.model.display())))?;
-    let mut job: TrainJob = serde_json::from_str(&text).with_context(|| format!("reading {JOB_FILE}"))?;
+    let text = std::fs::read_to_string(a.model.join(JOB_FILE)).map_err(|e| {
+        usage(format!(
+            "--model {}: no {JOB_FILE} ({e}); was it written by magcli train?",
+            a.model.display()
+        ))
+    })?;
+    let mut job: TrainJob =
+        serde_json::from_str(&text).with_context(|| format!("reading {JOB_FILE}"))?;
     if a.data_dir.is_some() {
         job.data_dir = a.data_dir.clone();
     }
@@ -45,11 +51,19 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let mean_guess = match &train {
         Some(tr) => {
             let set = pipeline.sequences(tr, &RotationSpec::None, 0)?;
-            Some(evaluate::baselines(&set, loc.window(), &ev)?.mean_guess.mae_m)
+            Some(
+                evaluate::baselines(&set, loc.window(), &ev)?
+                    .mean_guess
+                    .mae_m,
+            )
         }
         None => {
             let nz = loc.normalizer();
-            let errs: Vec<f64> = ev.truth.iter().map(|t| (t[0] - nz.pos_mean[0]).hypot(t[1] - nz.pos_mean[1])).collect();
+            let errs: Vec<f64> = ev
+                .truth
+                .iter()
+                .map(|t| (t[0] - nz.pos_mean[0]).hypot(t[1] - nz.pos_mean[1]))
+                .collect();
             Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
         }
     };

@@ -7,20 +7,36 @@ use crate::data;
 
 /// Runs `magcli info`.
 pub fn run(a: &InfoArgs) -> Result<()> {
-    let loaded = data::load(a.building.as_deref(), a.data.as_deref(), &a.format, a.data_dir.as_deref())?;
+    let loaded = data::load(
+        a.building.as_deref(),
+        a.data.as_deref(),
+        &a.format,
+        a.data_dir.as_deref(),
+    )?;
     let s = summarize(&loaded.traces);
     if a.json {
         let mut v = serde_json::to_value(&s)?;
         if let Some(o) = v.as_object_mut() {
             o.insert("dataset".into(), loaded.dataset.clone().into());
             o.insert("fingerprint".into(), loaded.fingerprint.clone().into());
-            o.insert("warnings".into(), serde_json::to_value(&loaded.report.warnings)?);
-            o.insert("repairs".into(), serde_json::to_value(&loaded.report.repairs)?);
+            o.insert(
+                "warnings".into(),
+                serde_json::to_value(&loaded.report.warnings)?,
+            );
+            o.insert(
+                "repairs".into(),
+                serde_json::to_value(&loaded.report.repairs)?,
+            );
         }
         println!("{}", serde_json::to_string(&v)?);
         return Ok(());
     }
-    println!("{} ({}), fingerprint {}", loaded.label, loaded.dataset, &loaded.fingerprint[..12]);
+    println!(
+        "{} ({}), fingerprint {}",
+        loaded.label,
+        loaded.dataset,
+        &loaded.fingerprint[..12]
+    );
     println!("| building | floor | traces | samples | minutes | metres | rate Hz | units |");
     println!("|---|---|---|---|---|---|---|---|");
     for g in &s.groups {

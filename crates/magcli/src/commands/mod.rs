@@ -5,6 +5,7 @@ use crate::cli::{Cli, Command};
 
 pub mod bench;
 pub mod eval;
+pub mod pf;
 pub mod info;
 pub mod plot;
 pub mod predict;
@@ -25,5 +26,6 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Sweep(a) => sweep::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Pf(a) => pf::run(a),
     }
 }

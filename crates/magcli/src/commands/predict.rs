@@ -10,14 +10,18 @@ use crate::exit::usage;
 
 /// Runs `magcli predict`.
 pub fn run(a: &PredictArgs) -> Result<()> {
-    let loc = Localizer::load(&a.model).with_context(|| format!("loading model {}", a.model.display()))?;
+    let loc = Localizer::load(&a.model)
+        .with_context(|| format!("loading model {}", a.model.display()))?;
     if a.stride == 0 {
         return Err(usage("--stride must be at least 1"));
     }
     if a.stream {
         return stream(&loc, a);
     }
-    let path = a.data.as_ref().ok_or_else(|| usage("--data PATH is required without --stream"))?;
+    let path = a
+        .data
+        .as_ref()
+        .ok_or_else(|| usage("--data PATH is required without --stream"))?;
     let loaded = crate::data::load(None, Some(path), &a.format, None)?;
     let mut out = String::from("trace,t_s,x,y,x_true,y_true,error_m\n");
     let mut n = 0usize;
@@ -29,7 +33,10 @@ pub fn run(a: &PredictArgs) -> Result<()> {
             let i = ((t * trace.rate_hz).round() as usize).min(trace.len().saturating_sub(1));
             let tr = trace.pos_m[i];
             let e = (p[0] - tr[0]).hypot(p[1] - tr[1]);
-            out.push_str(&format!("{id},{t:.3},{:.3},{:.3},{:.3},{:.3},{e:.3}\n", p[0], p[1], tr[0], tr[1]));
+            out.push_str(&format!(
+                "{id},{t:.3},{:.3},{:.3},{:.3},{:.3},{e:.3}\n",
+                p[0], p[1], tr[0], tr[1]
+            ));
             n += 1;
         }
     }
@@ -49,7 +56,9 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
     let mut s = StreamLocator::new(loc, a.stride)?;
     let stdin = std::io::stdin();
     let mut w: Box<dyn Write> = match &a.out {
-        Some(p) => Box::new(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?)),
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
         None => Box::new(std::io::stdout().lock()),
     };
     writeln!(w, "t_s,x,y")?;
@@ -57,7 +66,10 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
     for (i, line) in stdin.lock().lines().enumerate() {
         let line = line.context("reading stdin")?;
         let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || (i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic())) {
+        if line.is_empty()
+            || line.starts_with('#')
+            || (i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic()))
+        {
             continue;
         }
         let v: Vec<f64> = line
@@ -65,9 +77,18 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
             .filter(|f| !f.is_empty())
             .map(|f| f.parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|_| usage(format!("stdin:{}: expected numbers t,mx,my,mz,ax,ay,az[,gx,gy,gz], found {line:?}", i + 1)))?;
+            .map_err(|_| {
+                usage(format!(
+                    "stdin:{}: expected numbers t,mx,my,mz,ax,ay,az[,gx,gy,gz], found {line:?}",
+                    i + 1
+                ))
+            })?;
         if v.len() != 7 && v.len() != 10 {
-            return Err(usage(format!("stdin:{}: expected 7 or 10 columns (t,mx,my,mz,ax,ay,az[,gx,gy,gz]), found {}", i + 1, v.len())));
+            return Err(usage(format!(
+                "stdin:{}: expected 7 or 10 columns (t,mx,my,mz,ax,ay,az[,gx,gy,gz]), found {}",
+                i + 1,
+                v.len()
+            )));
         }
         let gyro = (v.len() == 10).then(|| [v[7], v[8], v[9]]);
         let t0 = Instant::now();
@@ -80,7 +101,10 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
         }
     }
     if samples > 0 {
-        eprintln!("{samples} samples, {:.1} µs of compute per sample on average", busy / samples as f64 * 1e6);
+        eprintln!(
+            "{samples} samples, {:.1} µs of compute per sample on average",
+            busy / samples as f64 * 1e6
+        );
     }
     Ok(())
 }

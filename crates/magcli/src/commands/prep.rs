@@ -16,23 +16,41 @@ use crate::settings::{list, parse};
 
 /// Runs `magcli prep`.
 pub fn run(a: &PrepArgs) -> Result<()> {
-    let features: Vec<FeatureSet> = list(&a.features).iter().map(|f| parse::<FeatureSet>("--features", f)).collect::<Result<_>>()?;
+    let features: Vec<FeatureSet> = list(&a.features)
+        .iter()
+        .map(|f| parse::<FeatureSet>("--features", f))
+        .collect::<Result<_>>()?;
     let t = Instant::now();
-    let loaded = data::load(a.source.building.as_deref(), a.source.data.as_deref(), &a.source.format, a.source.data_dir.as_deref())?;
+    let loaded = data::load(
+        a.source.building.as_deref(),
+        a.source.data.as_deref(),
+        &a.source.format,
+        a.source.data_dir.as_deref(),
+    )?;
     let read_s = t.elapsed().as_secs_f64();
     // Check that every requested pipeline works on the data before writing anything.
     for f in &features {
-        let p = magcore::pipeline::Pipeline { features: *f, ..Default::default() };
+        let p = magcore::pipeline::Pipeline {
+            features: *f,
+            ..Default::default()
+        };
         for tr in &loaded.traces {
             p.prepare(tr)?;
         }
     }
-    let ids: Vec<String> = loaded.traces.iter().map(|t| magcore::pipeline::trace_id(&t.meta)).collect();
+    let ids: Vec<String> = loaded
+        .traces
+        .iter()
+        .map(|t| magcore::pipeline::trace_id(&t.meta))
+        .collect();
     let split = job::split(&a.split, &loaded, &ids, a.seed)?;
     split.check(ids.len())?;
     std::fs::create_dir_all(&a.out)?;
     magcore::cache::write_traces(&a.out.join("traces.trc"), &loaded.traces)?;
-    magcore::cache::write_atomic(&a.out.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+    magcore::cache::write_atomic(
+        &a.out.join("split.json"),
+        split.to_manifest(&ids).as_bytes(),
+    )?;
     let t2 = Instant::now();
     let _ = magcore::cache::read_traces(&a.out.join("traces.trc"))?;
     let reread_s = t2.elapsed().as_secs_f64();

@@ -53,10 +53,20 @@ const HEADER: &str = "scenario,features,model,sigma,seed,mae_m,median_m,p90_m,n_
 
 impl Row {
     fn key(&self) -> String {
-        format!("{},{},{},{},{}", self.scenario, self.features, self.model, self.sigma, self.seed)
+        format!(
+            "{},{},{},{},{}",
+            self.scenario, self.features, self.model, self.sigma, self.seed
+        )
     }
     fn csv(&self) -> String {
-        format!("{},{:.4},{:.4},{:.4},{}", self.key(), self.mae_m, self.median_m, self.p90_m, self.n_windows)
+        format!(
+            "{},{:.4},{:.4},{:.4},{}",
+            self.key(),
+            self.mae_m,
+            self.median_m,
+            self.p90_m,
+            self.n_windows
+        )
     }
     fn parse(line: &str) -> Option<Row> {
         let f: Vec<&str> = line.split(',').collect();
@@ -88,7 +98,10 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     fn prepared(&mut self, f: FeatureSet) -> Result<&Vec<Prepared>> {
         if !self.prepared.contains_key(f.name()) {
-            let p = Pipeline { features: f, ..self.base.pipeline };
+            let p = Pipeline {
+                features: f,
+                ..self.base.pipeline
+            };
             let v = job::prepare(&p, &self.loaded)?;
             self.prepared.insert(f.name().into(), v);
         }
@@ -96,17 +109,29 @@ impl Ctx<'_> {
     }
 
     /// A trained model for (features, arch, training rotation, seed), from the cache or new.
-    fn model(&mut self, f: FeatureSet, arch: Arch, rot: RotationSpec, seed: u64) -> Result<Localizer> {
+    fn model(
+        &mut self,
+        f: FeatureSet,
+        arch: Arch,
+        rot: RotationSpec,
+        seed: u64,
+    ) -> Result<Localizer> {
         let mut job = self.base.clone();
         job.pipeline.features = f;
         job.train.arch = arch;
         job.train.train_rotation = rot;
         job.train.seed = seed;
         let hash = {
-            let text = serde_json::to_string(&(&job.pipeline, &job.train, &self.loaded.fingerprint))?;
+            let text =
+                serde_json::to_string(&(&job.pipeline, &job.train, &self.loaded.fingerprint))?;
             crate::data::hex(&Sha256::digest(text.as_bytes()))[..16].to_string()
         };
-        let dir = self.out.join("models").join(format!("{}-{}-{}-s{seed}-{hash}", f.name(), arch.name(), rot.to_string().replace(':', "_")));
+        let dir = self.out.join("models").join(format!(
+            "{}-{}-{}-s{seed}-{hash}",
+            f.name(),
+            arch.name(),
+            rot.to_string().replace(':', "_")
+        ));
         if !dir.join("metrics.json").exists() {
             // A killed training resumes from its checkpoint.
             job.train.resume = dir.join(magnet_model::train::CHECKPOINT_DIR).exists();
@@ -117,7 +142,13 @@ impl Ctx<'_> {
         Ok(Localizer::load(&dir)?)
     }
 
-    fn evaluate(&mut self, loc: &Localizer, f: FeatureSet, rot: &RotationSpec, seed: u64) -> Result<evaluate::Evaluation> {
+    fn evaluate(
+        &mut self,
+        loc: &Localizer,
+        f: FeatureSet,
+        rot: &RotationSpec,
+        seed: u64,
+    ) -> Result<evaluate::Evaluation> {
         let idx = self.split.test.clone();
         let p = self.prepared(f)?;
         let test: Vec<Prepared> = idx.iter().map(|&i| p[i].clone()).collect();
@@ -129,18 +160,29 @@ impl Ctx<'_> {
 pub fn run(a: &SweepArgs) -> Result<()> {
     let started = Instant::now();
     let file = ExperimentFile::load_opt(a.config.as_deref())?;
-    let sigmas: Vec<f64> = list(&a.sigmas).iter().map(|s| parse::<f64>("--sigmas", s)).collect::<Result<_>>()?;
+    let sigmas: Vec<f64> = list(&a.sigmas)
+        .iter()
+        .map(|s| parse::<f64>("--sigmas", s))
+        .collect::<Result<_>>()?;
     if sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
         return Err(usage("--sigmas: angles must be numbers >= 0"));
     }
     let scenarios = list(&a.scenarios);
     for s in &scenarios {
         if !["fix", "test", "test+train", "axes"].contains(&s.as_str()) {
-            return Err(usage(format!("--scenarios: `{s}` is not one of: fix, test, test+train, axes")));
+            return Err(usage(format!(
+                "--scenarios: `{s}` is not one of: fix, test, test+train, axes"
+            )));
         }
     }
-    let models: Vec<Arch> = list(&a.models).iter().map(|m| parse::<Arch>("--models", m)).collect::<Result<_>>()?;
-    let features: Vec<FeatureSet> = list(&a.features).iter().map(|f| parse::<FeatureSet>("--features", f)).collect::<Result<_>>()?;
+    let models: Vec<Arch> = list(&a.models)
+        .iter()
+        .map(|m| parse::<Arch>("--models", m))
+        .collect::<Result<_>>()?;
+    let features: Vec<FeatureSet> = list(&a.features)
+        .iter()
+        .map(|f| parse::<FeatureSet>("--features", f))
+        .collect::<Result<_>>()?;
     if a.seeds == 0 {
         return Err(usage("--seeds must be at least 1"));
     }
@@ -162,7 +204,11 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     };
     let base = TrainJob::resolve(&targs)?;
     let loaded = base.load()?;
-    let ids: Vec<String> = loaded.traces.iter().map(|t| magcore::pipeline::trace_id(&t.meta)).collect();
+    let ids: Vec<String> = loaded
+        .traces
+        .iter()
+        .map(|t| magcore::pipeline::trace_id(&t.meta))
+        .collect();
     let split = job::split(&base.split, &loaded, &ids, base.train.seed)?;
     std::fs::create_dir_all(&a.out)?;
     rundir::write_record(
@@ -172,7 +218,13 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         base.train.seed,
         json!({"label": loaded.label, "fingerprint": loaded.fingerprint, "traces": ids.len()}),
     )?;
-    let mut ctx = Ctx { base, loaded, prepared: BTreeMap::new(), split, out: &a.out };
+    let mut ctx = Ctx {
+        base,
+        loaded,
+        prepared: BTreeMap::new(),
+        split,
+        out: &a.out,
+    };
 
     let csv_path = a.out.join("sweep.csv");
     let mut rows: Vec<Row> = std::fs::read_to_string(&csv_path)
@@ -184,9 +236,14 @@ pub fn run(a: &SweepArgs) -> Result<()> {
             s.push_str(&r.csv());
             s.push('\n');
         }
-        magcore::cache::write_atomic(&csv_path, s.as_bytes()).with_context(|| format!("writing {}", csv_path.display()))
+        magcore::cache::write_atomic(&csv_path, s.as_bytes())
+            .with_context(|| format!("writing {}", csv_path.display()))
     };
-    let n_configs = scenarios.iter().filter(|s| *s != "axes").count() * sigmas.len() * models.len() * features.len() * a.seeds as usize;
+    let n_configs = scenarios.iter().filter(|s| *s != "axes").count()
+        * sigmas.len()
+        * models.len()
+        * features.len()
+        * a.seeds as usize;
     let pb = crate::progress::bar(n_configs as u64, "sweeping");
     let mut invariance_max_diff = 0f64;
     for seed in 0..a.seeds {
@@ -200,8 +257,14 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                             continue;
                         }
                         let test_rot = match scen.as_str() {
-                            "fix" => RotationSpec::Fixed { axis: Axis::All, deg: sigma },
-                            _ => RotationSpec::Random { sigma_deg: sigma, period_s: 1.0 },
+                            "fix" => RotationSpec::Fixed {
+                                axis: Axis::All,
+                                deg: sigma,
+                            },
+                            _ => RotationSpec::Random {
+                                sigma_deg: sigma,
+                                period_s: 1.0,
+                            },
                         };
                         // The invariant input needs one model; raw needs one per trained rotation.
                         let train_rot = match (f, scen.as_str()) {
@@ -215,7 +278,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                             let ev0 = ctx.evaluate(&loc, f, &RotationSpec::None, 1000 + seed)?;
                             for (a, b) in ev.set.features.iter().zip(&ev0.set.features) {
                                 for (x, y) in a.data.iter().zip(&b.data) {
-                                    invariance_max_diff = invariance_max_diff.max((x - y).abs() as f64);
+                                    invariance_max_diff =
+                                        invariance_max_diff.max((x - y).abs() as f64);
                                 }
                             }
                         }
@@ -245,12 +309,17 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                 for &f in &features {
                     let loc = ctx.model(f, arch, RotationSpec::None, seed)?;
                     for axis in [Axis::X, Axis::Y, Axis::Z, Axis::All] {
-                        let ev = ctx.evaluate(&loc, f, &RotationSpec::Fixed { axis, deg: 88.0 }, seed)?;
+                        let ev =
+                            ctx.evaluate(&loc, f, &RotationSpec::Fixed { axis, deg: 88.0 }, seed)?;
                         s.push_str(&format!(
                             "{},{},{},88,{seed},{:.4},{:.4},{:.4},{}\n",
                             arch.name(),
                             f.name(),
-                            RotationSpec::Fixed { axis, deg: 88.0 }.to_string().split(':').nth(1).unwrap_or("?"),
+                            RotationSpec::Fixed { axis, deg: 88.0 }
+                                .to_string()
+                                .split(':')
+                                .nth(1)
+                                .unwrap_or("?"),
                             ev.stats.mae_m,
                             ev.stats.median_m,
                             ev.stats.p90_m,
@@ -288,17 +357,27 @@ pub fn run(a: &SweepArgs) -> Result<()> {
 /// Mean MAE over seeds of (scenario, features, model) as a function of σ.
 fn curve(rows: &[Row], scen: &str, f: &str, m: &str) -> Vec<(f64, f64)> {
     let mut by: BTreeMap<u64, (f64, usize, f64)> = BTreeMap::new();
-    for r in rows.iter().filter(|r| r.scenario == scen && r.features == f && r.model == m) {
-        let e = by.entry((r.sigma * 1000.0).round() as u64).or_insert((0.0, 0, r.sigma));
+    for r in rows
+        .iter()
+        .filter(|r| r.scenario == scen && r.features == f && r.model == m)
+    {
+        let e = by
+            .entry((r.sigma * 1000.0).round() as u64)
+            .or_insert((0.0, 0, r.sigma));
         e.0 += r.mae_m;
         e.1 += 1;
     }
-    by.values().map(|(s, n, sigma)| (*sigma, s / *n as f64)).collect()
+    by.values()
+        .map(|(s, n, sigma)| (*sigma, s / *n as f64))
+        .collect()
 }
 
 /// Where the raw curve crosses above the inv curve, per (scenario, model), interpolated.
 fn thresholds(rows: &[Row]) -> Vec<serde_json::Value> {
-    let mut keys: Vec<(String, String)> = rows.iter().map(|r| (r.scenario.clone(), r.model.clone())).collect();
+    let mut keys: Vec<(String, String)> = rows
+        .iter()
+        .map(|r| (r.scenario.clone(), r.model.clone()))
+        .collect();
     keys.sort();
     keys.dedup();
     let mut out = Vec::new();
@@ -353,13 +432,23 @@ fn interp(c: &[(f64, f64)], s: f64) -> f64 {
 
 fn plot_scenario(rows: &[Row], scen: &str, out: &Path) -> Result<()> {
     let mut series = Vec::new();
-    let mut keys: Vec<(String, String)> =
-        rows.iter().filter(|r| r.scenario == scen).map(|r| (r.features.clone(), r.model.clone())).collect();
+    let mut keys: Vec<(String, String)> = rows
+        .iter()
+        .filter(|r| r.scenario == scen)
+        .map(|r| (r.features.clone(), r.model.clone()))
+        .collect();
     keys.sort();
     keys.dedup();
     for (f, m) in keys {
-        let label = format!("{} MagNet{}", if f == "raw" { "3D raw" } else { "2D inv" }, m.to_uppercase());
-        series.push(Series { label, points: curve(rows, scen, &f, &m) });
+        let label = format!(
+            "{} MagNet{}",
+            if f == "raw" { "3D raw" } else { "2D inv" },
+            m.to_uppercase()
+        );
+        series.push(Series {
+            label,
+            points: curve(rows, scen, &f, &m),
+        });
     }
     if series.is_empty() {
         return Ok(());
@@ -368,7 +457,13 @@ fn plot_scenario(rows: &[Row], scen: &str, out: &Path) -> Result<()> {
     let title = format!("rotation scenario `{scen}`: test error vs σ");
     for ext in ["png", "svg"] {
         let p: PathBuf = out.join(format!("sweep_{name}.{ext}"));
-        plot::line_chart(&p, &title, "σ (degrees)", "mean Euclidean error (m)", &series)?;
+        plot::line_chart(
+            &p,
+            &title,
+            "σ (degrees)",
+            "mean Euclidean error (m)",
+            &series,
+        )?;
     }
     Ok(())
 }
@@ -378,12 +473,27 @@ mod tests {
     use super::*;
 
     fn row(scen: &str, f: &str, sigma: f64, mae: f64) -> Row {
-        Row { scenario: scen.into(), features: f.into(), model: "s".into(), sigma, seed: 0, mae_m: mae, median_m: mae, p90_m: mae, n_windows: 1 }
+        Row {
+            scenario: scen.into(),
+            features: f.into(),
+            model: "s".into(),
+            sigma,
+            seed: 0,
+            mae_m: mae,
+            median_m: mae,
+            p90_m: mae,
+            n_windows: 1,
+        }
     }
 
     #[test]
     fn threshold_is_interpolated_crossing() {
-        let rows = vec![row("test", "raw", 0.0, 1.0), row("test", "raw", 10.0, 3.0), row("test", "inv", 0.0, 2.0), row("test", "inv", 10.0, 2.0)];
+        let rows = vec![
+            row("test", "raw", 0.0, 1.0),
+            row("test", "raw", 10.0, 3.0),
+            row("test", "inv", 0.0, 2.0),
+            row("test", "inv", 10.0, 2.0),
+        ];
         let t = thresholds(&rows);
         let deg = t[0]["threshold_deg"].as_f64().unwrap();
         assert!((deg - 5.0).abs() < 1e-9, "{deg}");

@@ -11,7 +11,8 @@ pub fn run(a: &SynthArgs) -> Result<()> {
     let preset = Preset::from_name(&a.preset).map_err(|e| usage(format!("--preset: {e}")))?;
     let cfg = match &a.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| usage(format!("--config {}: {e}", p.display())))?;
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| usage(format!("--config {}: {e}", p.display())))?;
             SynthConfig::from_toml_str(&text, p)?
         }
         None => preset.config(),

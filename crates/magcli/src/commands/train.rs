@@ -12,11 +12,11 @@ use serde_json::json;
 use crate::cli::TrainArgs;
 use crate::data::Loaded;
 use crate::evaluate::{self, Coverage};
-use magcore::pipeline::Prepared;
-use magcore::split::Split;
 use crate::exit::usage;
 use crate::job::{self, TrainJob};
 use crate::rundir;
+use magcore::pipeline::Prepared;
+use magcore::split::Split;
 
 /// Name of the resolved job inside a run directory.
 pub const JOB_FILE: &str = "job.json";
@@ -25,9 +25,14 @@ pub const JOB_FILE: &str = "job.json";
 pub fn run(a: &TrainArgs) -> Result<()> {
     let (job, dir) = match &a.resume {
         Some(dir) => {
-            let text = std::fs::read_to_string(dir.join(JOB_FILE))
-                .map_err(|e| usage(format!("--resume {}: not a run directory ({JOB_FILE}: {e})", dir.display())))?;
-            let mut job: TrainJob = serde_json::from_str(&text).with_context(|| format!("reading {}", dir.join(JOB_FILE).display()))?;
+            let text = std::fs::read_to_string(dir.join(JOB_FILE)).map_err(|e| {
+                usage(format!(
+                    "--resume {}: not a run directory ({JOB_FILE}: {e})",
+                    dir.display()
+                ))
+            })?;
+            let mut job: TrainJob = serde_json::from_str(&text)
+                .with_context(|| format!("reading {}", dir.join(JOB_FILE).display()))?;
             job.train.resume = true;
             (job, dir.clone())
         }
@@ -36,7 +41,15 @@ pub fn run(a: &TrainArgs) -> Result<()> {
             (job, PathBuf::new())
         }
     };
-    let outcome = run_job(&job, if a.resume.is_some() { Some(&dir) } else { a.out.as_deref() }, a.json)?;
+    let outcome = run_job(
+        &job,
+        if a.resume.is_some() {
+            Some(&dir)
+        } else {
+            a.out.as_deref()
+        },
+        a.json,
+    )?;
     if a.json {
         println!("{}", serde_json::to_string(&outcome)?);
     }
@@ -44,9 +57,15 @@ pub fn run(a: &TrainArgs) -> Result<()> {
 }
 
 /// Trains and evaluates one job; returns the metrics written to `RUN_DIR/metrics.json`.
-pub fn run_job(job: &TrainJob, out: Option<&Path>, quiet_stdout: bool) -> Result<serde_json::Value> {
+pub fn run_job(
+    job: &TrainJob,
+    out: Option<&Path>,
+    quiet_stdout: bool,
+) -> Result<serde_json::Value> {
     let loaded = job.load()?;
-    let dir = out.map(Path::to_path_buf).unwrap_or_else(|| job.default_out(&loaded.label));
+    let dir = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| job.default_out(&loaded.label));
     let prepared = job::prepare(&job.pipeline, &loaded)?;
     let ids: Vec<String> = prepared.iter().map(|p| p.id.clone()).collect();
     let split = job::split(&job.split, &loaded, &ids, job.train.seed)?;
@@ -68,7 +87,11 @@ pub fn train_on(
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     split.check(ids.len())?;
     if split.test.is_empty() {
-        return Err(usage(format!("{}: too few traces ({}) for a test split", loaded.label, ids.len())));
+        return Err(usage(format!(
+            "{}: too few traces ({}) for a test split",
+            loaded.label,
+            ids.len()
+        )));
     }
     magcore::cache::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
     rundir::write_json(&dir.join(JOB_FILE), job)?;
@@ -80,7 +103,15 @@ pub fn train_on(
         json!({"label": loaded.label, "dataset": loaded.dataset, "fingerprint": loaded.fingerprint, "traces": ids.len(),
                "train": split.train.len(), "val": split.val.len(), "test": split.test.len()}),
     )?;
-    rundir::log(&dir, &format!("train {} traces, val {}, test {}", split.train.len(), split.val.len(), split.test.len()));
+    rundir::log(
+        &dir,
+        &format!(
+            "train {} traces, val {}, test {}",
+            split.train.len(),
+            split.val.len(),
+            split.test.len()
+        ),
+    );
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -107,20 +138,37 @@ pub fn train_on(
         tracing::info!("{line}");
         rundir::log(&log_dir, &line);
     };
-    let outcome = magnet_model::train::train(&job.train, &job.pipeline, prepared, split, &dir, &mut on_epoch, &stop)?;
+    let outcome = magnet_model::train::train(
+        &job.train,
+        &job.pipeline,
+        prepared,
+        split,
+        &dir,
+        &mut on_epoch,
+        &stop,
+    )?;
     pb.finish_and_clear();
     let train_seconds = started.elapsed().as_secs_f64();
     if outcome.interrupted {
-        eprintln!("interrupted after {} epochs; continue with: magcli train --resume {}", outcome.epochs_done, dir.display());
+        eprintln!(
+            "interrupted after {} epochs; continue with: magcli train --resume {}",
+            outcome.epochs_done,
+            dir.display()
+        );
     }
 
     let loc = Localizer::load(&dir)?;
     let test: Vec<_> = split.test.iter().map(|&i| prepared[i].clone()).collect();
     let train_traces: Vec<_> = split.train.iter().map(|&i| prepared[i].clone()).collect();
     let ev = evaluate::evaluate(&loc, &test, &RotationSpec::None, 0, job.test_stride)?;
-    let train_set = job.pipeline.sequences(&train_traces, &RotationSpec::None, 0)?;
+    let train_set = job
+        .pipeline
+        .sequences(&train_traces, &RotationSpec::None, 0)?;
     let base = evaluate::baselines(&train_set, job.train.window, &ev)?;
-    let train_pos: Vec<[f64; 2]> = train_traces.iter().flat_map(|p| p.pos_m.iter().copied()).collect();
+    let train_pos: Vec<[f64; 2]> = train_traces
+        .iter()
+        .flat_map(|p| p.pos_m.iter().copied())
+        .collect();
     let cov: Coverage = evaluate::coverage(&train_pos, &ev);
     write_errors(&dir.join("test_errors.csv"), &ev)?;
     let m = json!({
@@ -156,7 +204,9 @@ pub fn train_on(
         ev.stats.p90_m,
         ev.stats.n,
         base.mean_guess.mae_m,
-        base.knn.as_ref().map_or("-".into(), |k| format!("{:.2} m", k.mae_m)),
+        base.knn
+            .as_ref()
+            .map_or("-".into(), |k| format!("{:.2} m", k.mae_m)),
         outcome.epochs_done,
         train_seconds,
         dir.display()
@@ -173,7 +223,10 @@ pub fn write_errors(path: &Path, ev: &evaluate::Evaluation) -> Result<()> {
     let mut s = String::from("trace,end,x_true,y_true,x_pred,y_pred,error_m\n");
     for ((r, t), p) in ev.refs.iter().zip(&ev.truth).zip(&ev.pred) {
         let e = (p[0] - t[0]).hypot(p[1] - t[1]);
-        s.push_str(&format!("{},{},{:.3},{:.3},{:.3},{:.3},{:.4}\n", ev.set.trace_ids[r.trace], r.end, t[0], t[1], p[0], p[1], e));
+        s.push_str(&format!(
+            "{},{},{:.3},{:.3},{:.3},{:.3},{:.4}\n",
+            ev.set.trace_ids[r.trace], r.end, t[0], t[1], p[0], p[1], e
+        ));
     }
     magcore::cache::write_atomic(path, s.as_bytes())?;
     Ok(())

@@ -15,7 +15,8 @@ pub fn magcli() -> Command {
 /// One temporary folder for the whole test binary (generated presets are cached there).
 pub fn shared_dir() -> &'static Path {
     static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
-    DIR.get_or_init(|| tempfile::tempdir().expect("temp dir")).path()
+    DIR.get_or_init(|| tempfile::tempdir().expect("temp dir"))
+        .path()
 }
 
 /// A tiny experiment file: a 2-layer MagNet, one short epoch. Enough to exercise every

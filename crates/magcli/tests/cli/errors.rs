@@ -5,7 +5,11 @@ use crate::common::{magcli, shared_dir, tiny_config};
 
 #[test]
 fn unknown_flag_is_exit_2() {
-    magcli().args(["train", "--no-such-flag"]).assert().code(2).stderr(predicate::str::contains("--no-such-flag"));
+    magcli()
+        .args(["train", "--no-such-flag"])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--no-such-flag"));
 }
 
 #[test]
@@ -22,7 +26,12 @@ fn wrong_format_is_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("walk.txt");
     std::fs::write(&f, "this is not a trace\n1 2 3\n").unwrap();
-    magcli().args(["info", "--format", "ilc", "--data"]).arg(&f).assert().code(2).stderr(predicate::str::contains("walk.txt"));
+    magcli()
+        .args(["info", "--format", "ilc", "--data"])
+        .arg(&f)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("walk.txt"));
 }
 
 #[test]
@@ -31,7 +40,14 @@ fn unknown_toml_key_is_exit_2_naming_the_key() {
     let p = dir.path().join("bad.toml");
     std::fs::write(&p, "epochs = 3\nlearning_rate = 0.1\n").unwrap();
     magcli()
-        .args(["train", "--building", "sim-csl", "--features", "inv", "--config"])
+        .args([
+            "train",
+            "--building",
+            "sim-csl",
+            "--features",
+            "inv",
+            "--config",
+        ])
         .arg(&p)
         .assert()
         .code(2)
@@ -51,7 +67,16 @@ fn bad_feature_name_lists_allowed_values() {
 fn bad_rotation_spec_is_exit_2() {
     let cfg = tiny_config(shared_dir());
     magcli()
-        .args(["train", "--building", "sim-csl", "--features", "raw", "--train-rotation", "spin:5", "--config"])
+        .args([
+            "train",
+            "--building",
+            "sim-csl",
+            "--features",
+            "raw",
+            "--train-rotation",
+            "spin:5",
+            "--config",
+        ])
         .arg(cfg)
         .assert()
         .code(2)
@@ -60,11 +85,19 @@ fn bad_rotation_spec_is_exit_2() {
 
 #[test]
 fn magpie_building_without_data_explains_itself() {
-    magcli().args(["info", "--building", "csl"]).assert().code(2).stderr(predicate::str::contains("--data"));
+    magcli()
+        .args(["info", "--building", "csl"])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--data"));
 }
 
 #[test]
 fn not_a_run_directory_is_exit_2() {
     let dir = tempfile::tempdir().unwrap();
-    magcli().args(["eval", "--model"]).arg(dir.path()).assert().code(2);
+    magcli()
+        .args(["eval", "--model"])
+        .arg(dir.path())
+        .assert()
+        .code(2);
 }

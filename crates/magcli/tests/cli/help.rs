@@ -1,7 +1,9 @@
 //! `--help` of every command, against snapshots.
 use crate::common::magcli;
 
-const COMMANDS: [&str; 10] = ["", "info", "synth", "prep", "train", "eval", "predict", "sweep", "plot", "bench"];
+const COMMANDS: [&str; 10] = [
+    "", "info", "synth", "prep", "train", "eval", "predict", "sweep", "plot", "bench",
+];
 
 #[test]
 fn help_texts_match_snapshots() {
@@ -24,14 +26,26 @@ fn help_texts_match_snapshots() {
             mismatched.push(name.to_string());
         }
     }
-    assert!(mismatched.is_empty(), "help changed for {mismatched:?}; rerun with UPDATE_SNAPSHOTS=1 and review the diff");
+    assert!(
+        mismatched.is_empty(),
+        "help changed for {mismatched:?}; rerun with UPDATE_SNAPSHOTS=1 and review the diff"
+    );
 }
 
 #[test]
 fn every_flag_of_train_help_names_its_default_or_example() {
     let out = magcli().args(["train", "--help"]).output().expect("run");
     let text = String::from_utf8_lossy(&out.stdout);
-    for flag in ["--features", "--model", "--epochs", "--train-rotation", "--config", "--out", "--seed", "--resume"] {
+    for flag in [
+        "--features",
+        "--model",
+        "--epochs",
+        "--train-rotation",
+        "--config",
+        "--out",
+        "--seed",
+        "--resume",
+    ] {
         assert!(text.contains(flag), "train --help lacks {flag}");
     }
     assert!(text.contains("default"), "train --help shows no defaults");

@@ -4,4 +4,5 @@
 mod common;
 mod errors;
 mod help;
+mod pf;
 mod workflow;

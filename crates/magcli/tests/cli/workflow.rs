@@ -14,15 +14,34 @@ fn tiny_run() -> &'static PathBuf {
         let run = shared_dir().join("run-inv");
         let cfg = tiny_config(shared_dir());
         let out = magcli()
-            .args(["train", "--building", "sim-csl", "--features", "inv", "--json", "--config"])
+            .args([
+                "train",
+                "--building",
+                "sim-csl",
+                "--features",
+                "inv",
+                "--json",
+                "--config",
+            ])
             .arg(&cfg)
             .arg("--out")
             .arg(&run)
             .output()
             .expect("run train");
-        assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "train failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let m = json_out(&out);
-        for key in ["test_mae_m", "test_median_m", "test_p90_m", "mean_guess_mae_m", "epochs", "train_seconds"] {
+        for key in [
+            "test_mae_m",
+            "test_median_m",
+            "test_p90_m",
+            "mean_guess_mae_m",
+            "epochs",
+            "train_seconds",
+        ] {
             assert!(m.get(key).is_some(), "metrics lack {key}: {m}");
         }
         run
@@ -32,9 +51,17 @@ fn tiny_run() -> &'static PathBuf {
 #[test]
 fn synth_writes_magpie_layout_that_info_reads() {
     let out = shared_dir().join("synth-csl");
-    magcli().args(["synth", "--preset", "sim-csl", "--out"]).arg(&out).assert().success();
+    magcli()
+        .args(["synth", "--preset", "sim-csl", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
     assert!(out.join("building.json").exists() && out.join("map.png").exists());
-    let o = magcli().args(["info", "--json", "--data"]).arg(&out).output().unwrap();
+    let o = magcli()
+        .args(["info", "--json", "--data"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = json_out(&o);
     for key in ["traces", "samples", "minutes", "distance_m", "rate_hz"] {
@@ -47,18 +74,37 @@ fn synth_writes_magpie_layout_that_info_reads() {
 #[test]
 fn train_writes_a_complete_run_directory() {
     let run = tiny_run();
-    for f in ["config.json", "weights.bpk", "meta.json", "metrics.json", "run.json", "job.json", "split.json", "log.txt", "test_errors.csv"] {
+    for f in [
+        "config.json",
+        "weights.bpk",
+        "meta.json",
+        "metrics.json",
+        "run.json",
+        "job.json",
+        "split.json",
+        "log.txt",
+        "test_errors.csv",
+    ] {
         assert!(run.join(f).exists(), "run dir lacks {f}");
     }
-    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
-    assert!(rec["data"]["fingerprint"].as_str().is_some_and(|s| s.len() == 64));
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert!(
+        rec["data"]["fingerprint"]
+            .as_str()
+            .is_some_and(|s| s.len() == 64)
+    );
     assert!(rec["seed"].is_u64());
 }
 
 #[test]
 fn eval_reports_metrics_and_rejects_feature_mismatch() {
     let run = tiny_run();
-    let o = magcli().args(["eval", "--json", "--rotation", "random:10", "--model"]).arg(run).output().unwrap();
+    let o = magcli()
+        .args(["eval", "--json", "--rotation", "random:10", "--model"])
+        .arg(run)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = json_out(&o);
     assert!(v["test_mae_m"].as_f64().is_some_and(|x| x > 0.0));
@@ -75,15 +121,33 @@ fn eval_reports_metrics_and_rejects_feature_mismatch() {
 fn predict_writes_positions_with_truth() {
     let run = tiny_run();
     let data = shared_dir().join("predict-data");
-    magcli().args(["synth", "--preset", "sim-csl", "--seed", "5", "--out"]).arg(&data).assert().success();
+    magcli()
+        .args(["synth", "--preset", "sim-csl", "--seed", "5", "--out"])
+        .arg(&data)
+        .assert()
+        .success();
     let out = shared_dir().join("positions.csv");
-    magcli().args(["predict", "--model"]).arg(run).arg("--data").arg(&data).arg("--out").arg(&out).assert().success();
+    magcli()
+        .args(["predict", "--model"])
+        .arg(run)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
     let text = std::fs::read_to_string(&out).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("trace,t_s,x,y,x_true,y_true,error_m"));
     assert!(lines.count() > 10);
     let png = shared_dir().join("traj.png");
-    magcli().args(["plot", "trajectory", "--input"]).arg(&out).arg("--out").arg(&png).assert().success();
+    magcli()
+        .args(["plot", "trajectory", "--input"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&png)
+        .assert()
+        .success();
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
 }
 
@@ -93,9 +157,18 @@ fn predict_stream_answers_as_samples_arrive() {
     let mut input = String::from("t,mx,my,mz,ax,ay,az\n");
     for i in 0..450 {
         let t = i as f64 / 50.0;
-        input.push_str(&format!("{t},{},{},-45,0.1,0.2,9.8\n", 20.0 + (t * 2.0).sin(), 3.0));
+        input.push_str(&format!(
+            "{t},{},{},-45,0.1,0.2,9.8\n",
+            20.0 + (t * 2.0).sin(),
+            3.0
+        ));
     }
-    let o = magcli().args(["predict", "--stream", "--stride", "50", "--model"]).arg(run).write_stdin(input).output().unwrap();
+    let o = magcli()
+        .args(["predict", "--stream", "--stride", "50", "--model"])
+        .arg(run)
+        .write_stdin(input)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
     // A full window after 200 samples, then one every 50: samples 200, 250, ..., 450.
@@ -106,16 +179,30 @@ fn predict_stream_answers_as_samples_arrive() {
 fn plot_cdf_of_test_errors() {
     let run = tiny_run();
     let png = shared_dir().join("cdf.svg");
-    magcli().args(["plot", "cdf", "--input"]).arg(run.join("test_errors.csv")).arg("--out").arg(&png).assert().success();
+    magcli()
+        .args(["plot", "cdf", "--input"])
+        .arg(run.join("test_errors.csv"))
+        .arg("--out")
+        .arg(&png)
+        .assert()
+        .success();
     assert!(std::fs::read_to_string(&png).unwrap().contains("<svg"));
 }
 
 #[test]
 fn prep_cache_is_read_by_train() {
     let cache = shared_dir().join("prep-csl");
-    magcli().args(["prep", "--building", "sim-csl", "--out"]).arg(&cache).assert().success();
+    magcli()
+        .args(["prep", "--building", "sim-csl", "--out"])
+        .arg(&cache)
+        .assert()
+        .success();
     assert!(cache.join("prep.json").exists() && cache.join("split.json").exists());
-    let o = magcli().args(["info", "--json", "--data"]).arg(&cache).output().unwrap();
+    let o = magcli()
+        .args(["info", "--json", "--data"])
+        .arg(&cache)
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let cfg = tiny_config(shared_dir());
     let run = shared_dir().join("run-prep");
@@ -130,7 +217,10 @@ fn prep_cache_is_read_by_train() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The run used the cache's split manifest.
-    assert_eq!(std::fs::read_to_string(run.join("split.json")).unwrap(), std::fs::read_to_string(cache.join("split.json")).unwrap());
+    assert_eq!(
+        std::fs::read_to_string(run.join("split.json")).unwrap(),
+        std::fs::read_to_string(cache.join("split.json")).unwrap()
+    );
 }
 
 #[test]
@@ -138,33 +228,168 @@ fn small_sweep_writes_csv_thresholds_and_plots() {
     let cfg = tiny_config(shared_dir());
     let out = shared_dir().join("sweep");
     magcli()
-        .args(["sweep", "--building", "sim-csl", "--sigmas", "0,10", "--scenarios", "test,fix,axes", "--config"])
+        .args([
+            "sweep",
+            "--building",
+            "sim-csl",
+            "--sigmas",
+            "0,10",
+            "--scenarios",
+            "test,fix,axes",
+            "--config",
+        ])
         .arg(&cfg)
         .arg("--out")
         .arg(&out)
         .assert()
         .success();
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
-    assert_eq!(csv.lines().next(), Some("scenario,features,model,sigma,seed,mae_m,median_m,p90_m,n_windows"));
+    assert_eq!(
+        csv.lines().next(),
+        Some("scenario,features,model,sigma,seed,mae_m,median_m,p90_m,n_windows")
+    );
     // 2 scenarios x 2 features x 2 sigmas.
     assert_eq!(csv.lines().count(), 1 + 8, "{csv}");
-    let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("threshold.json")).unwrap()).unwrap();
-    assert!(t["inv_rotation_max_feature_diff"].as_f64().unwrap() < 1e-3, "{t}");
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("threshold.json")).unwrap())
+            .unwrap();
+    assert!(
+        t["inv_rotation_max_feature_diff"].as_f64().unwrap() < 1e-3,
+        "{t}"
+    );
     assert!(out.join("axes.csv").exists() && out.join("sweep_test.png").exists());
     // A second run reuses every trained model and row.
-    let again = magcli().args(["sweep", "--building", "sim-csl", "--sigmas", "0,10", "--scenarios", "test,fix", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let again = magcli()
+        .args([
+            "sweep",
+            "--building",
+            "sim-csl",
+            "--sigmas",
+            "0,10",
+            "--scenarios",
+            "test,fix",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(again.status.success());
     assert_eq!(std::fs::read_to_string(out.join("sweep.csv")).unwrap(), csv);
 }
 
 #[test]
 fn bench_prints_peer_bench_keys() {
-    let o = magcli().args(["bench", "--model", "s", "--threads", "1", "--seconds", "0", "--warmup", "0", "--window", "64", "--json"]).output().unwrap();
+    let o = magcli()
+        .args([
+            "bench",
+            "--model",
+            "s",
+            "--threads",
+            "1",
+            "--seconds",
+            "0",
+            "--warmup",
+            "0",
+            "--window",
+            "64",
+            "--json",
+        ])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = json_out(&o);
-    for key in ["params", "infer_b1_ms", "infer_b256_samples_per_s", "train_b64_samples_per_s", "threads", "model"] {
+    for key in [
+        "params",
+        "infer_b1_ms",
+        "infer_b256_samples_per_s",
+        "train_b64_samples_per_s",
+        "threads",
+        "model",
+    ] {
         assert!(v.get(key).is_some(), "bench lacks {key}: {v}");
     }
     assert_eq!(v["params"], 362_434);
     assert_eq!(v["threads"], 1);
+}
+
+#[test]
+fn sigkilled_training_resumes_from_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("slow.toml");
+    std::fs::write(
+        &cfg,
+        "epochs = 4\nbatch_size = 16\nmax_train_windows = 1500\nstride = 5\ntest_stride = 200\npatience = 0\n\
+         [[layers]]\nfilters = 16\nkernel = 5\ndilation = 1\n[[layers]]\nfilters = 16\nkernel = 5\ndilation = 4\n",
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let bin = assert_cmd::cargo::cargo_bin("magcli");
+    let mut child = std::process::Command::new(&bin)
+        .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
+        .args([
+            "train",
+            "--building",
+            "sim-csl",
+            "--features",
+            "inv",
+            "--quiet",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&run)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for the first epoch's checkpoint, then kill the process mid-way through epoch 2.
+    let state = run.join("checkpoint").join("state.json");
+    let t0 = std::time::Instant::now();
+    while !state.exists() {
+        assert!(t0.elapsed().as_secs() < 240, "no checkpoint after 240 s");
+        if let Some(s) = child.try_wait().unwrap() {
+            panic!("training ended ({s}) before it could be killed; make the config slower");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(
+        !run.join("metrics.json").exists(),
+        "the killed run must not look finished"
+    );
+    let done_before: usize = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .map(|t| t.lines().count())
+        .unwrap_or(0);
+    assert!(done_before >= 1);
+
+    let o = magcli()
+        .args(["train", "--json", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json_out(&o);
+    assert_eq!(m["epochs"], 4, "{m}");
+    // Every epoch is recorded; at most the one epoch in flight at the kill was redone.
+    let mut epochs: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["epoch"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(epochs.len() <= 5, "{epochs:?}");
+    epochs.dedup();
+    assert_eq!(epochs, vec![1, 2, 3, 4]);
+    // The artifact is complete and loads.
+    magcli()
+        .args(["eval", "--model"])
+        .arg(&run)
+        .assert()
+        .success();
 }

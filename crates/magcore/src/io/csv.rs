@@ -2,7 +2,7 @@
 //!
 //! Format:
 //! - UTF-8 text, comma-separated, LF or CRLF. Empty lines and lines starting with `#` are
-//!   skipped.
+//!   skipped; a leading byte-order mark (spreadsheet exports) is skipped and counted.
 //! - The first other line is the header: `t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y`. Names are
 //!   case-insensitive and may come in any order; `gx,gy,gz` are optional (all three or
 //!   none); any other name is an error.
@@ -79,6 +79,14 @@ pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet>
         files: 1,
         bytes: text.len() as u64,
         ..Default::default()
+    };
+    let text = match text.strip_prefix('\u{feff}') {
+        Some(rest) => {
+            report.warn(format!("{}: skipped a byte-order mark", path.display()));
+            report.repair("byte_order_marks_skipped", 1);
+            rest
+        }
+        None => text,
     };
     let mut cols: Option<Vec<String>> = None;
     let mut idx = [0usize; 12]; // REQUIRED then GYRO
@@ -447,18 +455,40 @@ mod tests {
     fn out_of_range_values_name_line_and_column() {
         let o = ReadOptions::default();
         let text = EXAMPLE.replace("-34.1", "-3.41e7");
-        let e = parse_str(&text, Path::new("b.csv"), &o).unwrap_err().to_string();
-        assert!(e.contains("b.csv:4:") && e.contains("at most 1e5 µT in column 3 (my)"), "{e}");
+        let e = parse_str(&text, Path::new("b.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("b.csv:4:") && e.contains("at most 1e5 µT in column 3 (my)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_counted() {
+        let ds = parse_str(
+            &format!("\u{feff}{EXAMPLE}"),
+            Path::new("b.csv"),
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(ds.traces[0].len(), 3);
+        assert_eq!(ds.report.repairs.get("byte_order_marks_skipped"), Some(&1));
     }
 
     #[test]
     fn wrong_units_are_errors() {
         let o = ReadOptions::default();
         let g = "t,mx,my,mz,ax,ay,az,x,y\n0,20,0,-40,0,0,1,0,0\n0.02,20,0,-40,0,0,1,0,0\n";
-        let e = parse_str(g, Path::new("g.csv"), &o).unwrap_err().to_string();
+        let e = parse_str(g, Path::new("g.csv"), &o)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("median |a| = 1.000 m/s²"), "{e}");
-        let t = "t,mx,my,mz,ax,ay,az,x,y\n0,2e-5,0,-4e-5,0,0,9.8,0,0\n0.02,2e-5,0,-4e-5,0,0,9.8,0,0\n";
-        let e = parse_str(t, Path::new("t.csv"), &o).unwrap_err().to_string();
+        let t =
+            "t,mx,my,mz,ax,ay,az,x,y\n0,2e-5,0,-4e-5,0,0,9.8,0,0\n0.02,2e-5,0,-4e-5,0,0,9.8,0,0\n";
+        let e = parse_str(t, Path::new("t.csv"), &o)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("median |m| = 4.472e-5 µT"), "{e}");
     }
 

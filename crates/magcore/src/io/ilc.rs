@@ -285,7 +285,10 @@ pub fn parse_raw(bytes: &[u8], path: &Path) -> Result<RawTrace> {
             Kind::Acc => (1e3, "an accelerometer value of at most 1e3 m/s²"),
             Kind::Mag => (1e5, "a magnetometer value of at most 1e5 µT"),
             Kind::Gyro => (1e3, "a gyroscope value of at most 1e3 rad/s"),
-            Kind::Rot => (2.0, "a rotation-vector component of at most 2 (unit quaternion)"),
+            Kind::Rot => (
+                2.0,
+                "a rotation-vector component of at most 2 (unit quaternion)",
+            ),
             Kind::Waypoint => (1e7, "a waypoint coordinate of at most 1e7 m"),
         };
         if vals.iter().any(|v| v.abs() > max) {
@@ -806,7 +809,10 @@ mod tests {
         let e = parse_str(&text, &path(), &ReadOptions::default())
             .unwrap_err()
             .to_string();
-        assert!(e.contains("abc.txt:") && e.contains("magnetometer value of at most 1e5"), "{e}");
+        assert!(
+            e.contains("abc.txt:") && e.contains("magnetometer value of at most 1e5"),
+            "{e}"
+        );
         let text = fixture().replacen("TYPE_ROTATION_VECTOR\t0.0", "TYPE_ROTATION_VECTOR\t7.5", 1);
         let e = parse_str(&text, &path(), &ReadOptions::default())
             .unwrap_err()

@@ -1,0 +1,247 @@
+//! `magcli pf`: trajectory-level positioning with the particle filter (PDR steps, magnetic
+//! map, walkable grid, unknown start) on every test trace; metrics, positions and figures.
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use magcore::Trace;
+use magcore::particle::{EvalConfig, Localisation, ParticleConfig, evaluate_traces};
+use magcore::pipeline::trace_id;
+use serde_json::json;
+
+use crate::cli::DataArgs;
+use crate::exit::usage;
+use crate::{data, job, pfplot, rundir};
+
+/// `magcli pf`.
+#[derive(Debug, Args)]
+pub struct PfArgs {
+    #[command(flatten)]
+    pub source: DataArgs,
+    /// Split by trace: `fraction:TRAIN:VAL` (the rest is test; validation traces are not
+    /// used), a manifest JSON file, or `auto`.
+    #[arg(long, value_name = "SPEC", default_value = "fraction:0.7:0.0")]
+    pub split: String,
+    /// Seed of the split and of the filter (test trace k runs with seed N + k).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+    /// Particles per trace.
+    #[arg(long, value_name = "N", default_value_t = 10_000)]
+    pub particles: usize,
+    /// Output folder: pf_metrics.json, pf_positions.csv, run.json, figures
+    /// [default: runs/pf-<data>-seed<N>].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Machine-readable JSON (the metrics) on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Figures (true path, estimates, particle clouds on the floor) for the first K test
+    /// traces: DIR/pf_trace<k>.png.
+    #[arg(long, value_name = "K", default_value_t = 3)]
+    pub trace_plots: usize,
+}
+
+/// Runs `magcli pf`.
+pub fn run(a: &PfArgs) -> Result<()> {
+    let s = &a.source;
+    let loaded = data::load(
+        s.building.as_deref(),
+        s.data.as_deref(),
+        &s.format,
+        s.data_dir.as_deref(),
+    )?;
+    let dir = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("pf-{}-seed{}", loaded.label, a.seed))
+    });
+    let ids: Vec<String> = loaded.traces.iter().map(|t| trace_id(&t.meta)).collect();
+    let split = job::split(&a.split, &loaded, &ids, a.seed)?;
+    split.check(ids.len())?;
+    if split.train.is_empty() || split.test.is_empty() {
+        return Err(usage(format!(
+            "{}: the split has {} training and {} test traces; the filter needs both",
+            loaded.label,
+            split.train.len(),
+            split.test.len()
+        )));
+    }
+    let cfg = EvalConfig {
+        particle: ParticleConfig {
+            n_particles: a.particles,
+            seed: a.seed,
+            ..ParticleConfig::default()
+        },
+        snapshot_traces: a.trace_plots,
+        ..EvalConfig::default()
+    };
+    cfg.particle
+        .check(2)
+        .map_err(|e| usage(format!("--particles: {e}")))?;
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    rundir::write_record(
+        &dir,
+        "pf",
+        serde_json::to_value(&cfg)?,
+        a.seed,
+        json!({"label": loaded.label, "dataset": loaded.dataset, "fingerprint": loaded.fingerprint, "traces": ids.len(),
+               "train": split.train.len(), "test": split.test.len()}),
+    )?;
+    magcore::cache::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+
+    let started = Instant::now();
+    let pb = crate::progress::bar(split.test.len() as u64, "localising");
+    let (floor, ev) = evaluate_traces(
+        &cfg,
+        &loaded.traces,
+        &split.train,
+        &split.test,
+        |l: &Localisation| {
+            pb.inc(1);
+            tracing::info!(
+                trace = %ids[l.trace],
+                online_m = l.online.mean_m,
+                smoothed_m = l.smoothed.mean_m,
+                ttff_s = ?l.online.ttff_s,
+                "trace localised"
+            );
+        },
+    )?;
+    pb.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+
+    write_positions(
+        &dir.join("pf_positions.csv"),
+        &loaded.traces,
+        &ids,
+        &ev.traces,
+    )?;
+    let floor_wh = floor_size(&loaded.traces, &split.test);
+    let mut figures = Vec::new();
+    for (k, l) in ev.traces.iter().take(a.trace_plots).enumerate() {
+        let t = &loaded.traces[l.trace];
+        let path = dir.join(format!("pf_trace{k}.png"));
+        let fig = pfplot::PfFigure {
+            title: format!(
+                "{}: online {:.1} m, smoothed {:.1} m, first fix {}",
+                ids[l.trace],
+                l.online.mean_m,
+                l.smoothed.mean_m,
+                l.online
+                    .ttff_s
+                    .map_or("never".into(), |s| format!("{s:.0} s"))
+            ),
+            extent_m: pfplot::extent(floor_wh, &floor.walkable, &t.pos_m),
+            walkable: &floor.walkable,
+            truth: &t.pos_m,
+            online: &l.output.online_m,
+            smoothed: &l.output.smoothed_m,
+            clouds: &l.output.snapshots,
+        };
+        pfplot::draw(&path, &fig)?;
+        figures.push(path.display().to_string());
+    }
+
+    let sm = &ev.summary;
+    let mut m = serde_json::to_value(sm)?;
+    if let Some(obj) = m.as_object_mut() {
+        for (k, v) in [
+            ("particles", json!(a.particles)),
+            ("seed", json!(a.seed)),
+            ("train_traces", json!(split.train.len())),
+            (
+                "heading_offset_deg",
+                json!(floor.calibration.offset_rad.to_degrees()),
+            ),
+            ("step_length_scale", json!(floor.calibration.length_scale)),
+            ("walkable_m2", json!(floor.walkable.area_m2())),
+            ("seconds", json!(seconds)),
+            ("figures", json!(figures)),
+            ("out", json!(dir.display().to_string())),
+        ] {
+            obj.insert(k.into(), v);
+        }
+    }
+    rundir::write_json(&dir.join("pf_metrics.json"), &m)?;
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2} m"));
+    let summary = format!(
+        "particle filter on {} test traces: online {:.2} m (after the first fix {}, covered {}), smoothed {:.2} m (covered {}) | \
+         mean-position guess {:.2} m | first fix on {}/{} traces, median {} | {:.0} s -> {}",
+        sm.test_traces,
+        sm.pf_online_mae_m,
+        opt(sm.pf_online_after_fix_mae_m),
+        opt(sm.pf_online_covered_mae_m),
+        sm.pf_smoothed_mae_m,
+        opt(sm.pf_smoothed_covered_mae_m),
+        sm.mean_guess_mae_m,
+        sm.converged_traces,
+        sm.test_traces,
+        sm.ttff_median_s
+            .map_or("-".to_string(), |t| format!("{t:.0} s")),
+        seconds,
+        dir.display()
+    );
+    rundir::log(&dir, &summary);
+    if a.json {
+        println!("{}", serde_json::to_string(&m)?);
+    } else {
+        println!("{summary}");
+    }
+    Ok(())
+}
+
+/// Writes one row per sample of every test trace.
+fn write_positions(
+    path: &Path,
+    traces: &[Trace],
+    ids: &[String],
+    locs: &[Localisation],
+) -> Result<()> {
+    let mut s = String::from(
+        "trace,t_s,x_true,y_true,x_online,y_online,x_smoothed,y_smoothed,error_online_m,error_smoothed_m\n",
+    );
+    for l in locs {
+        let t = &traces[l.trace];
+        for (((ts, q), o), m) in t
+            .t_s
+            .iter()
+            .zip(&t.pos_m)
+            .zip(&l.output.online_m)
+            .zip(&l.output.smoothed_m)
+        {
+            let (eo, es) = (
+                (o[0] - q[0]).hypot(o[1] - q[1]),
+                (m[0] - q[0]).hypot(m[1] - q[1]),
+            );
+            s.push_str(&format!(
+                "{},{ts:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{eo:.3},{es:.3}\n",
+                ids[l.trace], q[0], q[1], o[0], o[1], m[0], m[1]
+            ));
+        }
+    }
+    magcore::cache::write_atomic(path, s.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// `[W, H]` from `floor_info.json` of the ILC floor folder holding every test trace
+/// (`<floor>/path_data_files/<trace>.txt`); `None` for other data or mixed floors.
+fn floor_size(traces: &[Trace], test: &[usize]) -> Option<[f64; 2]> {
+    let floor_dir = |t: &Trace| {
+        Path::new(&t.meta.source)
+            .parent()?
+            .parent()
+            .map(Path::to_path_buf)
+    };
+    let first = floor_dir(traces.get(*test.first()?)?)?;
+    if test
+        .iter()
+        .any(|&i| traces.get(i).and_then(floor_dir).as_ref() != Some(&first))
+    {
+        return None;
+    }
+    let text = std::fs::read_to_string(first.join("floor_info.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let info = v.get("map_info")?;
+    let (w, h) = (info.get("width")?.as_f64()?, info.get("height")?.as_f64()?);
+    (w > 0.0 && h > 0.0).then_some([w, h])
+}

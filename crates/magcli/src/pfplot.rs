@@ -1,0 +1,264 @@
+//! The particle-filter figure: one test trace on the floor, with the walkable area as the
+//! background, the true path, the online and smoothed estimates and the particle cloud at a
+//! few instants (PNG).
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Result, anyhow};
+use magcore::floorplan::WalkableGrid;
+use plotters::prelude::*;
+
+// The same bundled font as `plot.rs` (whose registration is private to it).
+static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+static FONT_ONCE: Once = Once::new();
+
+fn register_font() {
+    FONT_ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// Most particles drawn per cloud (a random-free, evenly strided subset).
+const MAX_CLOUD_POINTS: usize = 1500;
+
+/// What one figure shows.
+pub struct PfFigure<'a> {
+    /// Caption.
+    pub title: String,
+    /// Shown area `[x0, x1, y0, y1]`, m (e.g. the floor's `[0, W] x [0, H]`).
+    pub extent_m: [f64; 4],
+    /// Walkable grid drawn as the floor background.
+    pub walkable: &'a WalkableGrid,
+    /// True positions per sample.
+    pub truth: &'a [[f64; 2]],
+    /// Online (causal) estimate per sample.
+    pub online: &'a [[f64; 2]],
+    /// Smoothed estimate per sample.
+    pub smoothed: &'a [[f64; 2]],
+    /// Particle clouds: (time s, positions).
+    pub clouds: &'a [(f64, Vec<[f64; 2]>)],
+}
+
+/// The extent of a floor: `[0, W] x [0, H]` when known, else the walkable grid padded by 2 m,
+/// widened so that the truth fits.
+pub fn extent(
+    floor_wh_m: Option<[f64; 2]>,
+    walkable: &WalkableGrid,
+    truth: &[[f64; 2]],
+) -> [f64; 4] {
+    let mut e = match floor_wh_m {
+        Some([w, h]) => [0.0, w, 0.0, h],
+        None => [
+            walkable.x0 - 2.0,
+            walkable.x0 + walkable.nx as f64 * walkable.cell_m + 2.0,
+            walkable.y0 - 2.0,
+            walkable.y0 + walkable.ny as f64 * walkable.cell_m + 2.0,
+        ],
+    };
+    for p in truth {
+        e = [
+            e[0].min(p[0] - 1.0),
+            e[1].max(p[0] + 1.0),
+            e[2].min(p[1] - 1.0),
+            e[3].max(p[1] + 1.0),
+        ];
+    }
+    e
+}
+
+fn cloud_color(k: usize, n: usize) -> RGBColor {
+    // From purple (early) to green-yellow (late).
+    const A: [(f64, f64, f64); 4] = [
+        (120.0, 40.0, 160.0),
+        (40.0, 110.0, 200.0),
+        (30.0, 160.0, 110.0),
+        (170.0, 190.0, 20.0),
+    ];
+    let t = if n > 1 {
+        k as f64 / (n - 1) as f64
+    } else {
+        0.0
+    } * 3.0;
+    let i = (t.floor() as usize).min(2);
+    let f = t - i as f64;
+    let (a, b) = (A[i], A[i + 1]);
+    RGBColor(
+        (a.0 + f * (b.0 - a.0)) as u8,
+        (a.1 + f * (b.1 - a.1)) as u8,
+        (a.2 + f * (b.2 - a.2)) as u8,
+    )
+}
+
+/// Draws `fig` to the PNG `path` (about 1000 px on the long side, the floor's aspect ratio).
+pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
+    register_font();
+    let [x0, x1, y0, y1] = fig.extent_m;
+    if !(x1 > x0 && y1 > y0 && [x0, x1, y0, y1].iter().all(|v| v.is_finite())) {
+        return Err(anyhow!(
+            "{}: empty plot extent {:?}",
+            path.display(),
+            fig.extent_m
+        ));
+    }
+    let scale = 1000.0 / (x1 - x0).max(y1 - y0);
+    let (w_px, h_px) = (
+        ((x1 - x0) * scale) as u32 + 80,
+        ((y1 - y0) * scale) as u32 + 90,
+    );
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    let err = |e: &dyn std::fmt::Debug| anyhow!("drawing {}: {e:?}", path.display());
+    let root = BitMapBackend::new(path, (w_px.max(300), h_px.max(300))).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&fig.title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| err(&e))?;
+    // Background: walkable cells, merged into runs along x.
+    let g = fig.walkable;
+    let grey = RGBColor(222, 222, 222);
+    let mut runs = Vec::new();
+    for j in 0..g.ny {
+        let mut i = 0;
+        while i < g.nx {
+            if g.cells.get(j * g.nx + i).copied().unwrap_or(false) {
+                let start = i;
+                while i < g.nx && g.cells.get(j * g.nx + i).copied().unwrap_or(false) {
+                    i += 1;
+                }
+                let (ya, yb) = (g.y0 + j as f64 * g.cell_m, g.y0 + (j + 1) as f64 * g.cell_m);
+                runs.push(Rectangle::new(
+                    [
+                        (g.x0 + start as f64 * g.cell_m, ya),
+                        (g.x0 + i as f64 * g.cell_m, yb),
+                    ],
+                    grey.filled(),
+                ));
+            } else {
+                i += 1;
+            }
+        }
+    }
+    chart
+        .draw_series(runs)
+        .map_err(|e| err(&e))?
+        .label("walkable (training positions + 3 m)")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], grey.filled()));
+    // Particle clouds, early to late.
+    let n = fig.clouds.len();
+    for (k, (t, cloud)) in fig.clouds.iter().enumerate() {
+        let c = cloud_color(k, n);
+        let stride = cloud.len().div_ceil(MAX_CLOUD_POINTS).max(1);
+        chart
+            .draw_series(
+                cloud
+                    .iter()
+                    .step_by(stride)
+                    .map(|p| Circle::new((p[0], p[1]), 1, c.mix(0.6).filled())),
+            )
+            .map_err(|e| err(&e))?
+            .label(format!("particles at {t:.0} s"))
+            .legend(move |(x, y)| Circle::new((x + 7, y), 3, c.filled()));
+    }
+    let line = |pts: &[[f64; 2]]| pts.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+    let paths: [(&[[f64; 2]], RGBColor, &str); 3] = [
+        (fig.truth, BLACK, "true path"),
+        (fig.online, RGBColor(230, 100, 0), "online estimate"),
+        (fig.smoothed, RGBColor(30, 90, 220), "smoothed estimate"),
+    ];
+    for (pts, c, label) in paths {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                line(pts),
+                c.stroke_width(2),
+            )))
+            .map_err(|e| err(&e))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+    }
+    if let Some(p) = fig.truth.first() {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (p[0], p[1]),
+                6,
+                BLACK.stroke_width(2),
+            )))
+            .map_err(|e| err(&e))?
+            .label("true start")
+            .legend(|(x, y)| Cross::new((x + 7, y), 4, BLACK.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extent_is_the_floor_widened_to_fit_the_truth() {
+        let g = WalkableGrid::from_positions(&[[5.0, 5.0], [10.0, 5.0]], 0.5, 1.0).unwrap();
+        assert_eq!(
+            extent(Some([20.0, 10.0]), &g, &[[1.0, 1.0]]),
+            [0.0, 20.0, 0.0, 10.0]
+        );
+        let e = extent(Some([20.0, 10.0]), &g, &[[25.0, 1.0]]);
+        assert_eq!(e[1], 26.0);
+        let e = extent(None, &g, &[]);
+        assert!(
+            e[0] < 5.0 && e[1] > 10.0 && e[2] < 5.0 && e[3] > 5.0,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn figure_is_a_png_with_the_floor_aspect() {
+        let dir = tempfile::tempdir().unwrap();
+        let pos: Vec<[f64; 2]> = (0..100).map(|i| [i as f64 * 0.2, 5.0]).collect();
+        let g = WalkableGrid::from_positions(&pos, 0.5, 2.0).unwrap();
+        let cloud: Vec<[f64; 2]> = (0..3000)
+            .map(|i| [(i % 20) as f64, 5.0 + (i % 3) as f64 * 0.3])
+            .collect();
+        let fig = PfFigure {
+            title: "t".into(),
+            extent_m: [0.0, 40.0, 0.0, 20.0],
+            walkable: &g,
+            truth: &pos,
+            online: &pos,
+            smoothed: &pos,
+            clouds: &[(0.0, cloud.clone()), (5.0, cloud)],
+        };
+        let p = dir.path().join("f.png");
+        draw(&p, &fig).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        // IHDR width and height (big-endian at bytes 16..24).
+        let w = u32::from_be_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
+        let h = u32::from_be_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
+        assert_eq!((w, h), (1080, 590));
+        let bad = PfFigure {
+            extent_m: [0.0, 0.0, 0.0, 1.0],
+            ..fig
+        };
+        assert!(draw(&dir.path().join("g.png"), &bad).is_err());
+    }
+}
