@@ -21,6 +21,9 @@ fn register_font() {
 /// Most particles drawn per cloud (a random-free, evenly strided subset).
 const MAX_CLOUD_POINTS: usize = 1500;
 
+/// Width added right of the floor for the legend, as a fraction of the floor's width.
+const LEGEND_ROOM: f64 = 0.3;
+
 /// What one figure shows.
 pub struct PfFigure<'a> {
     /// Caption.
@@ -101,8 +104,10 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
         ));
     }
     let scale = 1000.0 / (x1 - x0).max(y1 - y0);
+    // Room on the right for the legend, off the floor.
+    let x2 = x1 + LEGEND_ROOM * (x1 - x0);
     let (w_px, h_px) = (
-        ((x1 - x0) * scale) as u32 + 80,
+        ((x2 - x0) * scale) as u32 + 80,
         ((y1 - y0) * scale) as u32 + 90,
     );
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -116,7 +121,7 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(40)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(x0..x2, y0..y1)
         .map_err(|e| err(&e))?;
     chart
         .configure_mesh()
@@ -254,7 +259,7 @@ mod tests {
         // IHDR width and height (big-endian at bytes 16..24).
         let w = u32::from_be_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
         let h = u32::from_be_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
-        assert_eq!((w, h), (1080, 590));
+        assert_eq!((w, h), (1380, 590));
         let bad = PfFigure {
             extent_m: [0.0, 0.0, 0.0, 1.0],
             ..fig

@@ -1034,9 +1034,11 @@ fn cases() -> Vec<Case> {
     .collect()
 }
 
-/// Inputs the fuzz targets (fuzz/) crashed on, kept as regression cases.
+/// Inputs the fuzz targets (fuzz/) crashed on, kept as regression cases. None so far: the
+/// runs recorded in fuzz/README.md found no crash (the bugs the cases above found were fixed
+/// before fuzzing). Add each new crashing input here with the error or repair it now gives.
 fn fuzz_regressions() -> Vec<Case> {
-    vec![]
+    Vec::new()
 }
 
 /// Runs one case; `Err` says what went wrong.
@@ -1152,6 +1154,7 @@ fn every_bad_input_gives_a_clear_error_or_a_counted_repair() {
     names.dedup();
     assert_eq!(names.len(), cases.len(), "case names must be unique");
     assert!(cases.len() >= 30, "only {} cases", cases.len());
+    println!("{} bad-input cases", cases.len());
     let failures: Vec<String> = cases
         .iter()
         .filter_map(|c| run(c).err().map(|e| format!("{}: {e}", c.name)))
