@@ -1,8 +1,7 @@
 //! MagNetS / MagNetXL: inference latency at batch 1, throughput at batch 256 and one training
 //! step at batch 64 (forward, L1 loss, backward, Adam), for burn's Conv1d and the
 //! padding-aware convolution. Run: `cargo bench --bench inference` (RAYON_NUM_THREADS=2).
-use burn::nn::loss::{L1Loss, Reduction};
-use burn::optim::{AdamConfig, GradientsParams, Optimizer};
+use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use magnet_model::conv::ConvImpl;
@@ -53,8 +52,8 @@ fn benches(c: &mut Criterion) {
             g.bench_function(BenchmarkId::new("train_b64", name), |b| {
                 b.iter(|| {
                     let m = model.take().expect("model is put back after every step");
-                    let loss =
-                        L1Loss::new().forward(m.forward(x64.clone()), y64.clone(), Reduction::Mean);
+                    // L1 (MAE) on (x, y), as the PyTorch peer.
+                    let loss = (m.forward(x64.clone()) - y64.clone()).abs().mean();
                     let grads = GradientsParams::from_grads(loss.backward(), &m);
                     model = Some(optim.step(1e-3, m, grads));
                 })

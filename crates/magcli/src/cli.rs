@@ -69,7 +69,7 @@ pub enum Command {
 pub struct DataArgs {
     /// Built-in synthetic building (sim-csl, sim-talbot, sim-loomis), or with --data pointing
     /// to a MagPIE copy one of its buildings (csl, talbot, loomis).
-    #[arg(long, value_name = "NAME", required_unless_present = "data")]
+    #[arg(long, value_name = "NAME")]
     pub building: Option<String>,
     /// A data set on disk: a MagPIE folder, ILC 2.0 floor(s), a CSV trace, or a `magcli prep` cache.
     #[arg(long, value_name = "PATH")]
@@ -78,7 +78,12 @@ pub struct DataArgs {
     #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
     pub format: String,
     /// Folder where generated synthetic buildings are cached [default: data/cache].
-    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "MAGLOC_DATA_DIR",
+        hide_env_values = true
+    )]
     pub data_dir: Option<PathBuf>,
 }
 
@@ -98,7 +103,12 @@ pub struct InfoArgs {
     #[arg(long)]
     pub json: bool,
     /// Folder where generated synthetic buildings are cached [default: data/cache].
-    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "MAGLOC_DATA_DIR",
+        hide_env_values = true
+    )]
     pub data_dir: Option<PathBuf>,
 }
 
@@ -215,7 +225,12 @@ pub struct EvalArgs {
     #[arg(long)]
     pub json: bool,
     /// Folder where generated synthetic buildings are cached.
-    #[arg(long, value_name = "DIR", env = "MAGLOC_DATA_DIR")]
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "MAGLOC_DATA_DIR",
+        hide_env_values = true
+    )]
     pub data_dir: Option<PathBuf>,
 }
 

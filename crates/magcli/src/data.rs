@@ -63,10 +63,13 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
     let data =
         synth::generate(&preset.config(), seed).with_context(|| format!("generating {name}"))?;
     pb.finish_and_clear();
-    if let Err(e) = magcore::cache::write_traces(&file, &data.traces) {
+    // Return what the cache holds (sensor streams in f32), so a first run and a later run
+    // reading the cache see identical data (resume and sweeps compare it).
+    let bytes = magcore::cache::to_bytes(&data.traces)?;
+    if let Err(e) = magcore::cache::write_atomic(&file, &bytes) {
         tracing::warn!(file = %file.display(), error = %e, "could not cache the generated traces");
     }
-    Ok((data.traces, seed))
+    Ok((magcore::cache::from_bytes(&bytes, &file)?, seed))
 }
 
 /// Loads the data named by the flags.

@@ -2,21 +2,12 @@
 //! background, the true path, the online and smoothed estimates and the particle cloud at a
 //! few instants (PNG).
 use std::path::Path;
-use std::sync::Once;
 
 use anyhow::{Result, anyhow};
 use magcore::floorplan::WalkableGrid;
 use plotters::prelude::*;
 
 // The same bundled font as `plot.rs` (whose registration is private to it).
-static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
-static FONT_ONCE: Once = Once::new();
-
-fn register_font() {
-    FONT_ONCE.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
 
 /// Most particles drawn per cloud (a random-free, evenly strided subset).
 const MAX_CLOUD_POINTS: usize = 1500;
@@ -94,7 +85,7 @@ fn cloud_color(k: usize, n: usize) -> RGBColor {
 
 /// Draws `fig` to the PNG `path` (about 1000 px on the long side, the floor's aspect ratio).
 pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
-    register_font();
+    crate::plot::register_font();
     let [x0, x1, y0, y1] = fig.extent_m;
     if !(x1 > x0 && y1 > y0 && [x0, x1, y0, y1].iter().all(|v| v.is_finite())) {
         return Err(anyhow!(

@@ -10,7 +10,8 @@ use plotters::prelude::*;
 static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
 static FONT_ONCE: Once = Once::new();
 
-fn register_font() {
+/// Registers the bundled font once (every figure calls this first).
+pub(crate) fn register_font() {
     FONT_ONCE.call_once(|| {
         // The bundled font keeps the binary free of fontconfig/freetype.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);

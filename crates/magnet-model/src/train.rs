@@ -613,11 +613,19 @@ pub fn fit(
         let mut theirs = ck.state.config.clone();
         theirs.epochs = resolved.epochs;
         theirs.patience = resolved.patience;
-        if theirs != resolved || ck.state.network != network || ck.state.normalizer != nz {
+        let differs = [
+            (theirs != resolved, "training configuration"),
+            (ck.state.network != network, "network"),
+            (
+                !normalizers_match(&ck.state.normalizer, &nz),
+                "data (normalisation statistics)",
+            ),
+        ];
+        if let Some((_, what)) = differs.iter().find(|d| d.0) {
             return Err(ModelError::config(
                 "resume",
                 format!(
-                    "{} was written by a different configuration or data (only epochs and patience may change)",
+                    "{} was written with a different {what} (only epochs and patience may change)",
                     ck_path.display()
                 ),
             ));
@@ -800,6 +808,21 @@ fn save_checkpoint(
     checkpoint_write(run_dir, &ck)
 }
 
+/// Equal up to JSON float round-off (serde_json's default parser may be one ulp off).
+fn normalizers_match(a: &Normalizer, b: &Normalizer) -> bool {
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    let f32s = |x: &[f32], y: &[f32]| {
+        x.len() == y.len() && x.iter().zip(y).all(|(p, q)| close(*p as f64, *q as f64))
+    };
+    f32s(&a.feat_mean, &b.feat_mean)
+        && f32s(&a.feat_std, &b.feat_std)
+        && a.pos_mean
+            .iter()
+            .zip(&b.pos_mean)
+            .all(|(p, q)| close(*p, *q))
+        && a.pos_std.iter().zip(&b.pos_std).all(|(p, q)| close(*p, *q))
+}
+
 fn append_metrics(path: &Path, report: &EpochReport) -> Result<()> {
     let mut line = serde_json::to_vec(report).map_err(|e| ModelError::parse(path, e))?;
     line.push(b'\n');
@@ -927,7 +950,10 @@ mod tests {
             &AtomicBool::new(false),
         )
         .unwrap_err();
-        assert!(err.to_string().contains("different configuration"), "{err}");
+        assert!(
+            err.to_string().contains("different training configuration"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -43,7 +43,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             )));
         }
     };
-    if a.channels == 0 || a.window == 0 || !(a.seconds >= 0.0) || !(a.warmup >= 0.0) {
+    if a.channels == 0
+        || a.window == 0
+        || a.seconds.is_nan()
+        || a.seconds < 0.0
+        || a.warmup.is_nan()
+        || a.warmup < 0.0
+    {
         return Err(usage(
             "--channels and --window must be positive, --seconds and --warmup >= 0",
         ));

@@ -5,8 +5,8 @@ use crate::cli::{Cli, Command};
 
 pub mod bench;
 pub mod eval;
-pub mod pf;
 pub mod info;
+pub mod pf;
 pub mod plot;
 pub mod predict;
 pub mod prep;

@@ -319,13 +319,44 @@ pub(crate) fn walk_files(root: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Reads a whole file.
+/// Largest input file the readers load (2 GiB). Parsing holds the text and its streams in
+/// memory (about 3x the file size at the peak), so a larger recording is rejected with a
+/// message instead of risking an out-of-memory crash: split it into several files.
+pub const MAX_FILE_BYTES: u64 = 2 << 30;
+
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| Error::io(path, e))?
+        .len();
+    check_size(path, len, MAX_FILE_BYTES)?;
     std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+fn check_size(path: &Path, len: u64, limit: u64) -> Result<()> {
+    if len > limit {
+        return Err(Error::data(
+            path,
+            format!(
+                "file is {len} bytes, more than the {limit}-byte limit of the readers; \
+                 split the recording into several files"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn oversized_file_is_rejected_with_a_message() {
+        let e = check_size(Path::new("big.txt"), 11, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("big.txt") && e.contains("split"), "{e}");
+        assert!(check_size(Path::new("ok.txt"), 10, 10).is_ok());
+    }
 
     #[test]
     fn format_parses_its_four_names() {
