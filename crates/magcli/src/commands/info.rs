@@ -37,25 +37,15 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         loaded.dataset,
         &loaded.fingerprint[..12]
     );
-    println!("| building | floor | traces | samples | minutes | metres | rate Hz | units |");
-    println!("|---|---|---|---|---|---|---|---|");
+    print!("{}", s.to_table());
     for g in &s.groups {
         println!(
-            "| {} | {} | {} | {} | {:.2} | {:.1} | {:.2} | {} |",
+            "units {}/{}: {}",
             g.building,
             g.floor.as_deref().unwrap_or("-"),
-            g.traces,
-            g.samples,
-            g.minutes,
-            g.distance_m,
-            g.rate_hz,
             g.units
         );
     }
-    println!(
-        "total: {} traces, {} samples, {:.2} minutes, {:.1} metres, {:.2} Hz",
-        s.traces, s.samples, s.minutes, s.distance_m, s.rate_hz
-    );
     for w in &loaded.report.warnings {
         println!("warning: {w}");
     }
