@@ -538,7 +538,10 @@ mod tests {
             let p = pipe.prepare(&t).unwrap();
             let base = pipe.features(&p, &RotationSpec::None, 0).unwrap();
             let axis = [crate::rotation::Axis::X, crate::rotation::Axis::Y, crate::rotation::Axis::Z, crate::rotation::Axis::All][axis];
-            let f = pipe.features(&p, &RotationSpec::Fixed { axis, deg }, seed).unwrap();
+            let spec = RotationSpec::Fixed { axis, deg };
+            // 180° about x, then y, then z composes to the identity: skip near-trivial cases.
+            prop_assume!(crate::rotation::rotations(&spec, &[0.0], 0)[0].angle() > 5f64.to_radians());
+            let f = pipe.features(&p, &spec, seed).unwrap();
             prop_assert!(max_rel(&base, &f) > 0.01);
             let f = pipe.features(&p, &RotationSpec::Random { sigma_deg: 20.0, period_s: 1.0 }, seed).unwrap();
             prop_assert!(max_rel(&base, &f) > 0.01);
