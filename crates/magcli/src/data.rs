@@ -43,17 +43,18 @@ pub fn format(s: &str) -> Result<Format> {
         .map_err(|e| usage(format!("--format: {e}")))
 }
 
-/// Generates (or reads from the cache) a synthetic preset's traces.
-pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Trace>, u64)> {
+/// Generates (or reads from the cache) a synthetic preset's traces, with their fingerprint
+/// (the SHA-256 of the cache bytes, the same as [`fingerprint`] of the traces).
+pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Trace>, String)> {
     let preset = Preset::from_name(name).map_err(|e| usage(format!("--building: {e}")))?;
     let seed = seed.unwrap_or_else(|| preset.default_seed());
     let file = dir.join(format!(
         "{name}-seed{seed}-gen{}.trc",
         synth::GENERATOR_VERSION
     ));
-    if file.exists() {
-        match magcore::cache::read_traces(&file) {
-            Ok(t) => return Ok((t, seed)),
+    if let Ok(bytes) = std::fs::read(&file) {
+        match magcore::cache::from_bytes(&bytes, &file) {
+            Ok(t) => return Ok((t, hex(&Sha256::digest(&bytes)))),
             Err(e) => {
                 tracing::warn!(file = %file.display(), error = %e, "ignoring unreadable cache, regenerating")
             }
@@ -69,7 +70,10 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
     if let Err(e) = magcore::cache::write_atomic(&file, &bytes) {
         tracing::warn!(file = %file.display(), error = %e, "could not cache the generated traces");
     }
-    Ok((magcore::cache::from_bytes(&bytes, &file)?, seed))
+    Ok((
+        magcore::cache::from_bytes(&bytes, &file)?,
+        hex(&Sha256::digest(&bytes)),
+    ))
 }
 
 /// Loads the data named by the flags.
@@ -88,14 +92,15 @@ pub fn load(
                      (it cannot be downloaded here), or use a synthetic preset: sim-csl, sim-talbot, sim-loomis"
                 )));
             }
-            let (traces, _seed) = synth_traces(b, None, &data_dir(dir))?;
-            finish(
+            let (traces, fingerprint) = synth_traces(b, None, &data_dir(dir))?;
+            Ok(Loaded {
                 traces,
-                b.to_string(),
-                "synth".into(),
-                ReadReport::default(),
-                None,
-            )
+                label: b.to_string(),
+                dataset: "synth".into(),
+                fingerprint,
+                report: ReadReport::default(),
+                manifest: None,
+            })
         }
         (b, Some(path)) => {
             if !path.exists() {

@@ -64,18 +64,7 @@ impl WalkableGrid {
         {
             return Err(Error::data("", "walkable grid: non-finite position"));
         }
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in pos_m {
-            xmin = xmin.min(p[0]);
-            xmax = xmax.max(p[0]);
-            ymin = ymin.min(p[1]);
-            ymax = ymax.max(p[1]);
-        }
+        let [xmin, xmax, ymin, ymax] = bounds(pos_m);
         let pad = radius_m + 2.0 * cell_m;
         let x0 = xmin - pad;
         let y0 = ymin - pad;
@@ -166,6 +155,26 @@ impl WalkableGrid {
             self.y0 + (iy as f64 + rng.random::<f64>()) * self.cell_m,
         ])
     }
+}
+
+/// Bounding box `[xmin, xmax, ymin, ymax]` of positions (infinite bounds when empty).
+pub(crate) fn bounds(pos_m: &[[f64; 2]]) -> [f64; 4] {
+    pos_m.iter().fold(
+        [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].max(p[0]),
+                b[2].min(p[1]),
+                b[3].max(p[1]),
+            ]
+        },
+    )
 }
 
 #[cfg(test)]

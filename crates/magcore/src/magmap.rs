@@ -188,18 +188,7 @@ impl MagMap {
                 "magnetic map: non-finite position or value",
             ));
         }
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in pos_m {
-            xmin = xmin.min(p[0]);
-            xmax = xmax.max(p[0]);
-            ymin = ymin.min(p[1]);
-            ymax = ymax.max(p[1]);
-        }
+        let [xmin, xmax, ymin, ymax] = crate::floorplan::bounds(pos_m);
         let c = cfg.cell_m;
         let x0 = xmin - cfg.margin_m;
         let y0 = ymin - cfg.margin_m;
