@@ -106,8 +106,12 @@ pub fn network_from_bytes(
     device: &Device,
     what: &Path,
 ) -> Result<Network> {
+    // Cast to the network's own (f32) dtypes: with burn's default policy a record that
+    // declares an integer dtype for a float parameter panics inside burn (found by the
+    // `artifact` fuzz target) instead of returning an error.
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
-        .map_err(|e| ModelError::record(what, e))?;
+        .map_err(|e| ModelError::record(what, e))?
+        .cast_to_module_dtype();
     cfg.init(device)
         .try_load_record(record)
         .map_err(|e| ModelError::record(what, e))

@@ -12,7 +12,7 @@ use magcore::normalize::Normalizer;
 use magcore::pipeline::Pipeline;
 use magcore::window::WindowConfig;
 use magnet_model::artifact::{
-    self, ArtifactConfig, CONFIG_FILE, META_FILE, WEIGHTS_FILE, save, weights_bytes,
+    self, ArtifactConfig, CONFIG_FILE, FORMAT_VERSION, META_FILE, WEIGHTS_FILE, save, weights_bytes,
 };
 use magnet_model::{Arch, ConvLayer, Localizer, ModelError};
 use serde_json::Value;
@@ -448,4 +448,40 @@ fn write_fuzz_seed_when_asked() {
     let d = Path::new(&root).join("artifact");
     std::fs::create_dir_all(&d).unwrap();
     std::fs::write(d.join("valid"), seed).unwrap();
+}
+
+/// Inputs the `artifact` fuzz target crashed on (fuzz/README.md), in its format: weights,
+/// config and meta joined by `\n--8<--\n`, a meta of `auto` meaning a valid meta.json with
+/// the weights' checksum. Each must load or fail with a typed error, never panic.
+#[test]
+fn fuzz_regressions_do_not_panic() {
+    // A burnpack record declaring dtype I32 for a conv bias: burn's default dtype policy
+    // panicked ("Expected float dtype, got I32"); records are now cast to the module's dtype.
+    let input = include_bytes!("fuzz-regressions/artifact-int-dtype-bias.bin");
+    let sep = b"\n--8<--\n".as_slice();
+    let mut parts: Vec<&[u8]> = Vec::new();
+    let mut rest = &input[..];
+    while let Some(i) = rest.windows(sep.len()).position(|w| w == sep) {
+        parts.push(&rest[..i]);
+        rest = &rest[i + sep.len()..];
+    }
+    parts.push(rest);
+    assert_eq!(parts.len(), 3);
+    assert_eq!(parts[2], b"auto");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join(WEIGHTS_FILE), parts[0]).unwrap();
+    std::fs::write(dir.path().join(CONFIG_FILE), parts[1]).unwrap();
+    let meta = serde_json::json!({
+        "format_version": FORMAT_VERSION,
+        "sha256_weights": artifact::sha256_hex(parts[0]),
+        "seed": 1,
+        "magloc_version": "fuzz",
+    });
+    std::fs::write(dir.path().join(META_FILE), meta.to_string()).unwrap();
+    let got = catch_unwind(AssertUnwindSafe(|| artifact::load(dir.path())));
+    match got {
+        Err(_) => panic!("artifact::load panicked on the fuzz regression input"),
+        Ok(Ok(a)) => assert_eq!(a.config.in_channels, 2),
+        Ok(Err(e)) => assert!(kind(&e).is_some(), "untyped error {e:?}"),
+    }
 }
