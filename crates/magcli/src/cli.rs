@@ -62,6 +62,12 @@ pub enum Command {
     ///
     /// Example: magcli pf --building sim-csl --out runs/pf-csl --json
     Pf(crate::commands::pf::PfArgs),
+    /// Export a trained network to ONNX: raw feature windows in, (x, y) metres out.
+    ///
+    /// The normaliser is part of the graph. Needs a magcli built with `--features onnx`.
+    ///
+    /// Example: magcli export --model runs/csl-inv --onnx csl-inv.onnx
+    Export(crate::commands::export::ExportArgs),
 }
 
 /// Where the data come from: a built-in synthetic building or a path.
@@ -192,6 +198,11 @@ pub struct TrainArgs {
     /// Window stride of the training windows in samples [default: 20].
     #[arg(long, value_name = "N")]
     pub stride: Option<usize>,
+    /// Longer context: average the features over blocks of N samples before windowing
+    /// (5: 10 Hz, a 200-sample window spans 20 s; window, stride and test stride then
+    /// count blocks) [default: 1, the paper's 50 Hz].
+    #[arg(long, value_name = "N")]
+    pub decimate: Option<usize>,
     /// Machine-readable JSON (the metrics) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -221,6 +232,10 @@ pub struct EvalArgs {
     /// The features you expect the model to take; a model trained on others is an error.
     #[arg(long, value_name = "inv|raw")]
     pub features: Option<String>,
+    /// Fit the uncertainty head anew on the run's validation traces and write
+    /// RUN_DIR/uncertainty.json before evaluating (for runs without one).
+    #[arg(long, conflicts_with = "data")]
+    pub fit_uncertainty: bool,
     /// Machine-readable JSON on stdout.
     #[arg(long)]
     pub json: bool,

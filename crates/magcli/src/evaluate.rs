@@ -6,6 +6,7 @@ use magcore::pipeline::Prepared;
 use magcore::rotation::RotationSpec;
 use magcore::window::{SequenceSet, WindowConfig, WindowRef};
 use magnet_model::Localizer;
+use magnet_model::uncertainty::{Calibration, Estimate};
 use serde::Serialize;
 
 /// Radius within which a test position counts as covered by the training traces.
@@ -23,6 +24,43 @@ pub struct Evaluation {
     pub truth: Vec<[f64; 2]>,
     /// The features the model saw (rotated as asked).
     pub set: SequenceSet,
+    /// Predictions with their uncertainty, when the model has an uncertainty head.
+    pub estimates: Option<Vec<Estimate>>,
+}
+
+/// Calibration of the predicted uncertainty on the test windows: the head's covariance and,
+/// for comparison, one constant covariance (the validation residuals').
+#[derive(Debug, Clone, Serialize)]
+pub struct UncertaintyReport {
+    /// The uncertainty head.
+    pub head: Calibration,
+    /// The constant covariance.
+    pub constant: Calibration,
+}
+
+/// The calibration figures of `ev`, if its model has an uncertainty head.
+pub fn calibration(loc: &Localizer, ev: &Evaluation) -> Option<UncertaintyReport> {
+    let (est, head) = (ev.estimates.as_ref()?, loc.uncertainty()?);
+    let konst: Vec<Estimate> = est.iter().map(|e| head.constant_estimate(e.pos)).collect();
+    Some(UncertaintyReport {
+        head: Calibration::measure(est, &ev.truth),
+        constant: Calibration::measure(&konst, &ev.truth),
+    })
+}
+
+impl UncertaintyReport {
+    /// One line for the terminal.
+    pub fn summary(&self) -> String {
+        let h = &self.head;
+        format!(
+            "uncertainty: {:.0} % of truths inside the 68 % ellipse, {:.0} % inside the 95 % (median sigma {:.2} m, NLL {:.2}; constant covariance NLL {:.2})",
+            100.0 * h.inside_68,
+            100.0 * h.inside_95,
+            h.median_sd_m,
+            h.mean_nll,
+            self.constant.mean_nll
+        )
+    }
 }
 
 /// Runs `loc` on every window (stride `stride`) of `prepared`, rotated by `rot`.
@@ -48,7 +86,12 @@ pub fn evaluate(
             prepared.len()
         )));
     }
-    let pred = loc.predict_set(&set, &refs)?;
+    let (pred, estimates) = if loc.uncertainty().is_some() {
+        let est = loc.estimate_set(&set, &refs)?;
+        (est.iter().map(|e| e.pos).collect(), Some(est))
+    } else {
+        (loc.predict_set(&set, &refs)?, None)
+    };
     let truth = set.targets(&refs);
     let stats = ErrorStats::compute(&pred, &truth)?;
     Ok(Evaluation {
@@ -57,6 +100,7 @@ pub fn evaluate(
         pred,
         truth,
         set,
+        estimates,
     })
 }
 

@@ -101,7 +101,11 @@ impl TrainJob {
             features,
             gravity: f.gravity.unwrap_or_else(GravityConfig::default),
             rotation_mode: RotationMode::MagAndGravity,
+            decimate: a.decimate.or(f.decimate).unwrap_or(1),
         };
+        if pipeline.decimate == 0 {
+            return Err(usage("--decimate must be at least 1 (1 = no decimation)"));
+        }
         Ok(TrainJob {
             building,
             data,

@@ -56,6 +56,8 @@ pub struct ExperimentFile {
     pub window: Option<usize>,
     /// Training window stride.
     pub stride: Option<usize>,
+    /// Average the features over blocks of this many samples (longer context; 1 = none).
+    pub decimate: Option<usize>,
     /// Test window stride.
     pub test_stride: Option<usize>,
     /// Split: auto, fraction:TRAIN:VAL, or a manifest path.

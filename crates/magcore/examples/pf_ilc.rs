@@ -284,7 +284,7 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
     for (k, (vname, cfg)) in variants.iter().enumerate() {
         let s = floor
-            .localise(cfg, traces, &prepared, &split.test, |_| {})?
+            .localise(cfg, traces, &prepared, &split.test, None, |_| {})?
             .summary;
         if k == 0 {
             println!(

@@ -747,15 +747,31 @@ impl Floor {
 
     /// Localises `traces[i]` for `i` in `test` from an unknown start and scores the online
     /// and smoothed estimates; `progress` is called after each trace.
+    ///
+    /// `fixes[k]`, when given, are window predictions on `traces[test[k]]` (e.g. a CNN's,
+    /// with its uncertainty) that weight the particles beside the map.
     pub fn localise(
         &self,
         cfg: &EvalConfig,
         traces: &[Trace],
         features: &[TraceFeatures],
         test: &[usize],
+        fixes: Option<&[Vec<WindowFix>]>,
         mut progress: impl FnMut(&Localisation),
     ) -> Result<Evaluation> {
         check_indices(traces, features, test, "test")?;
+        if let Some(f) = fixes
+            && f.len() != test.len()
+        {
+            return Err(Error::data(
+                "",
+                format!(
+                    "{} window-fix lists for {} test traces",
+                    f.len(),
+                    test.len()
+                ),
+            ));
+        }
         let mut out = Vec::with_capacity(test.len());
         for (k, &i) in test.iter().enumerate() {
             let t = &traces[i];
@@ -771,7 +787,7 @@ impl Floor {
                 &self.walkable,
                 &steps,
                 &features[i].feats,
-                None,
+                fixes.map(|f| f[k].as_slice()),
             )?;
             let covered: Vec<bool> = t
                 .pos_m
@@ -943,6 +959,7 @@ pub fn evaluate_traces(
     traces: &[Trace],
     train: &[usize],
     test: &[usize],
+    fixes: Option<&[Vec<WindowFix>]>,
     progress: impl FnMut(&Localisation),
 ) -> Result<(Floor, Evaluation)> {
     let features = traces
@@ -950,7 +967,7 @@ pub fn evaluate_traces(
         .map(|t| TraceFeatures::compute(&cfg.gravity, t))
         .collect::<Result<Vec<_>>>()?;
     let floor = Floor::build(cfg, traces, &features, train)?;
-    let ev = floor.localise(cfg, traces, &features, test, progress)?;
+    let ev = floor.localise(cfg, traces, &features, test, fixes, progress)?;
     Ok((floor, ev))
 }
 
@@ -1206,7 +1223,7 @@ mod tests {
         };
         let mut seen = Vec::new();
         let (floor, ev) =
-            evaluate_traces(&cfg, &traces, &train, &test, |l| seen.push(l.trace)).unwrap();
+            evaluate_traces(&cfg, &traces, &train, &test, None, |l| seen.push(l.trace)).unwrap();
         assert_eq!(seen, test);
         let s = ev.summary;
         assert_eq!(s.test_traces, 3);
@@ -1228,8 +1245,8 @@ mod tests {
             / n as f64;
         assert!((pooled - s.pf_online_mae_m).abs() < 1e-9);
         // Bad index lists are errors, not panics.
-        assert!(evaluate_traces(&cfg, &traces, &train, &[], |_| {}).is_err());
-        assert!(evaluate_traces(&cfg, &traces, &train, &[99], |_| {}).is_err());
+        assert!(evaluate_traces(&cfg, &traces, &train, &[], None, |_| {}).is_err());
+        assert!(evaluate_traces(&cfg, &traces, &train, &[99], None, |_| {}).is_err());
     }
 
     #[test]

@@ -53,15 +53,21 @@ pub struct Pipeline {
     pub gravity: GravityConfig,
     /// What an augmentation rotation is applied to.
     pub rotation_mode: RotationMode,
+    /// Longer context: the features (computed at the trace's rate) are averaged over blocks
+    /// of this many samples, and a block's position is that of its last sample. 1 (the
+    /// default) is the paper's 50 Hz; 5 gives 10 Hz, so a 200-sample window spans 20 s.
+    pub decimate: usize,
 }
 
 impl Default for Pipeline {
-    /// `inv` features, zero-phase Butterworth at 0.5 Hz, [`RotationMode::MagAndGravity`].
+    /// `inv` features, zero-phase Butterworth at 0.5 Hz, [`RotationMode::MagAndGravity`],
+    /// no decimation.
     fn default() -> Self {
         Pipeline {
             features: FeatureSet::Inv,
             gravity: GravityConfig::default(),
             rotation_mode: RotationMode::MagAndGravity,
+            decimate: 1,
         }
     }
 }
@@ -285,20 +291,74 @@ impl Pipeline {
         Ok(())
     }
 
-    /// Features of every prepared trace, trace `i` rotated with seed [`trace_seed`]`(seed, i)`.
+    /// Features of every prepared trace, trace `i` rotated with seed [`trace_seed`]`(seed, i)`,
+    /// decimated by [`Pipeline::decimate`].
     pub fn sequences(
         &self,
         prepared: &[Prepared],
         rot: &RotationSpec,
         seed: u64,
     ) -> Result<SequenceSet> {
+        let d = self.check_decimate()?;
         let mut set = SequenceSet::default();
         for (i, p) in prepared.iter().enumerate() {
             let f = self.features(p, rot, trace_seed(seed, i))?;
-            set.push(p.id.clone(), f, p.pos_m.clone())?;
+            if d == 1 {
+                set.push(p.id.clone(), f, p.pos_m.clone())?;
+            } else {
+                let (f, pos) = decimate(&f, &p.pos_m, d);
+                set.push(p.id.clone(), f, pos)?;
+            }
         }
         Ok(set)
     }
+
+    /// The trace sample a sample of a [`Pipeline::sequences`] set ends at: `k·d + d − 1`.
+    ///
+    /// ```
+    /// use magcore::pipeline::Pipeline;
+    /// let p = Pipeline { decimate: 5, ..Pipeline::default() };
+    /// assert_eq!(p.source_index(0), 4);
+    /// assert_eq!(Pipeline::default().source_index(7), 7);
+    /// ```
+    pub fn source_index(&self, k: usize) -> usize {
+        let d = self.decimate.max(1);
+        k * d + d - 1
+    }
+
+    fn check_decimate(&self) -> Result<usize> {
+        if self.decimate == 0 {
+            return Err(Error::config(
+                "decimate",
+                "must be at least 1 (1 = no decimation)",
+            ));
+        }
+        Ok(self.decimate)
+    }
+}
+
+/// Block means of `f` over `d` samples and the positions at each block's last sample
+/// (an incomplete last block is dropped).
+fn decimate(f: &FeatureMatrix, pos: &[[f64; 2]], d: usize) -> (FeatureMatrix, Vec<[f64; 2]>) {
+    let m = f.n_samples.min(pos.len()) / d;
+    let mut data = Vec::with_capacity(f.channels * m);
+    for c in 0..f.channels {
+        let ch = f.channel(c);
+        data.extend(
+            ch.chunks_exact(d)
+                .take(m)
+                .map(|b| (b.iter().map(|&v| f64::from(v)).sum::<f64>() / d as f64) as f32),
+        );
+    }
+    let pos = (0..m).map(|k| pos[k * d + d - 1]).collect();
+    (
+        FeatureMatrix {
+            channels: f.channels,
+            n_samples: m,
+            data,
+        },
+        pos,
+    )
 }
 
 #[cfg(test)]
@@ -638,5 +698,36 @@ mod tests {
             "prepare() (validate + zero-phase Butterworth): {:.1} M samples/s (test data gen {gen_s:.2}s)",
             samples / t0.elapsed().as_secs_f64() / 1e6
         );
+    }
+
+    #[test]
+    fn decimation_averages_blocks_and_keeps_last_positions() {
+        let t = trace(503, 3);
+        let p1 = Pipeline::default();
+        let p5 = Pipeline {
+            decimate: 5,
+            ..Pipeline::default()
+        };
+        let prep = p1.prepare(&t).unwrap();
+        let full = p1
+            .sequences(std::slice::from_ref(&prep), &RotationSpec::None, 0)
+            .unwrap();
+        let dec = p5
+            .sequences(std::slice::from_ref(&prep), &RotationSpec::None, 0)
+            .unwrap();
+        let (f, g) = (&full.features[0], &dec.features[0]);
+        assert_eq!(g.n_samples, 100);
+        for c in 0..2 {
+            let want: f32 = f.channel(c)[10..15].iter().sum::<f32>() / 5.0;
+            assert!((g.channel(c)[2] - want).abs() < 1e-3);
+        }
+        assert_eq!(dec.positions[0][2], full.positions[0][14]);
+        assert_eq!(p5.source_index(2), 14);
+        let bad = Pipeline {
+            decimate: 0,
+            ..Pipeline::default()
+        };
+        let err = bad.sequences(&[prep], &RotationSpec::None, 0).unwrap_err();
+        assert!(err.to_string().contains("decimate"), "{err}");
     }
 }

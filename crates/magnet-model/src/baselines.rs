@@ -76,9 +76,14 @@ pub struct LstmRegressor {
 impl LstmRegressor {
     /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        self.out.forward(self.embed(x)) // [b, 2]
+    }
+
+    /// `[batch, channels, time]` -> `[batch, hidden]`: the final LSTM state.
+    pub fn embed(&self, x: Tensor<3>) -> Tensor<2> {
         let x = x.swap_dims(1, 2); // [b, t, c]
         let (_, state) = self.lstm.forward(x, None); // state.hidden: [b, hidden]
-        self.out.forward(state.hidden) // [b, 2]
+        state.hidden
     }
 }
 

@@ -77,6 +77,9 @@ pub enum ModelError {
     /// Input data do not fit the model (shape, length, empty set).
     #[error("{0}")]
     Input(String),
+    /// The network could not be exported to ONNX (feature `onnx`).
+    #[error("ONNX export failed: {0}")]
+    Export(String),
     /// An error from magcore (features, windows, normalisation, pipeline).
     #[error(transparent)]
     Core(#[from] magcore::Error),

@@ -15,9 +15,12 @@ pub mod error;
 pub mod localizer;
 pub mod magnet;
 pub mod network;
+#[cfg(feature = "onnx")]
+pub mod onnx;
 #[cfg(test)]
 pub(crate) mod testutil;
 pub mod train;
+pub mod uncertainty;
 
 pub use error::{ModelError, Result};
 pub use localizer::{Localizer, StreamLocator};

@@ -16,6 +16,7 @@ use crate::artifact::{self, ArtifactConfig};
 use crate::conv::ConvImpl;
 use crate::error::{ModelError, Result};
 use crate::network::Network;
+use crate::uncertainty::{Estimate, HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 
 /// Windows per forward call in batched prediction.
 pub const PREDICT_BATCH: usize = 256;
@@ -25,6 +26,8 @@ pub const PREDICT_BATCH: usize = 256;
 pub struct Localizer {
     config: ArtifactConfig,
     network: Network,
+    head: Option<UncertaintyHead>,
+    weights_sha256: String,
     device: Device,
 }
 
@@ -32,9 +35,16 @@ impl Localizer {
     /// Loads a run directory (see [`artifact::load`] for the checks).
     pub fn load(dir: impl AsRef<Path>) -> Result<Localizer, ModelError> {
         let a = artifact::load(dir.as_ref())?;
+        let head = UncertaintyHead::load(
+            dir.as_ref(),
+            &a.meta.sha256_weights,
+            a.config.network.hidden(),
+        )?;
         Ok(Localizer {
             config: a.config,
             network: a.network,
+            head,
+            weights_sha256: a.meta.sha256_weights,
             device: Device::flex(),
         })
     }
@@ -46,9 +56,12 @@ impl Localizer {
                 "network and pipeline disagree on input channels".into(),
             ));
         }
+        let weights_sha256 = artifact::sha256_hex(&artifact::weights_bytes(&network)?);
         Ok(Localizer {
             config,
             network,
+            head: None,
+            weights_sha256,
             device: Device::flex(),
         })
     }
@@ -72,6 +85,26 @@ impl Localizer {
     /// The normaliser fitted on the training traces.
     pub fn normalizer(&self) -> &Normalizer {
         &self.config.normalizer
+    }
+
+    /// The Gaussian uncertainty head (`uncertainty.json`), if the run has one.
+    pub fn uncertainty(&self) -> Option<&UncertaintyHead> {
+        self.head.as_ref()
+    }
+
+    /// Attaches (or removes) an uncertainty head; its width must match the network's.
+    pub fn with_uncertainty(mut self, head: Option<UncertaintyHead>) -> Result<Self> {
+        if let Some(h) = &head
+            && h.hidden != self.config.network.hidden()
+        {
+            return Err(ModelError::Input(format!(
+                "uncertainty head of width {} for a network of width {}",
+                h.hidden,
+                self.config.network.hidden()
+            )));
+        }
+        self.head = head;
+        Ok(self)
     }
 
     /// The full artifact configuration.
@@ -103,8 +136,14 @@ impl Localizer {
         self.config.in_channels
     }
 
-    /// Normalises a `[n, C, W]` buffer in place and runs the network: positions in metres.
-    fn run_normalising(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
+    /// Normalises a `[n, C, W]` buffer in place and runs the network: positions in metres
+    /// and, with `embed`, the hidden activations (flat `[n, hidden]`; empty otherwise).
+    fn forward_raw(
+        &self,
+        buf: &mut [f32],
+        n: usize,
+        embed: bool,
+    ) -> Result<(Vec<[f64; 2]>, Vec<f32>)> {
         let (c, w) = (self.channels(), self.config.window.len);
         let nz = &self.config.normalizer;
         for (i, v) in buf.iter_mut().enumerate() {
@@ -112,12 +151,105 @@ impl Localizer {
             *v = (*v - nz.feat_mean[ch]) / nz.feat_std[ch];
         }
         let x = Tensor::<3>::from_data(TensorData::new(buf.to_vec(), [n, c, w]), &self.device);
-        let y = self.network.forward(x).into_data();
-        let y = y
-            .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Input(format!("network output: {e:?}")))?;
-        out.extend(y.chunks_exact(2).map(|p| nz.target_to_pos([p[0], p[1]])));
+        let vec = |t: Tensor<2>| {
+            t.into_data()
+                .try_into_vec::<f32>()
+                .map_err(|e| ModelError::Input(format!("network output: {e:?}")))
+        };
+        let (y, h) = if embed {
+            let (y, h) = self.network.forward_embed(x);
+            (vec(y)?, vec(h)?)
+        } else {
+            (vec(self.network.forward(x))?, Vec::new())
+        };
+        let pos = y
+            .chunks_exact(2)
+            .map(|p| nz.target_to_pos([p[0], p[1]]))
+            .collect();
+        Ok((pos, h))
+    }
+
+    /// [`Localizer::forward_raw`] appending the positions to `out`.
+    fn run_normalising(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
+        out.extend(self.forward_raw(buf, n, false)?.0);
         Ok(())
+    }
+
+    /// Like `run_normalising`, with the head's covariance for every window.
+    fn run_normalising_estimates(
+        &self,
+        head: &UncertaintyHead,
+        buf: &mut [f32],
+        n: usize,
+        out: &mut Vec<Estimate>,
+    ) -> Result<()> {
+        let (pos, h) = self.forward_raw(buf, n, true)?;
+        out.extend(
+            pos.into_iter()
+                .zip(h.chunks_exact(head.hidden))
+                .map(|(p, e)| head.estimate(p, e)),
+        );
+        Ok(())
+    }
+
+    /// Fits a new uncertainty head on held-out windows `refs` of a raw `set` (not the
+    /// training traces: see [`crate::uncertainty`]); attach it with
+    /// [`Localizer::with_uncertainty`], store it with [`UncertaintyHead::save`].
+    pub fn fit_uncertainty(
+        &self,
+        set: &SequenceSet,
+        refs: &[WindowRef],
+        cfg: HeadFitConfig,
+    ) -> Result<UncertaintyHead> {
+        self.check_set(set, refs)?;
+        let len = self.config.window.len;
+        let truth = set.targets(refs);
+        let mut residual = Vec::with_capacity(refs.len());
+        let mut emb = Vec::new();
+        let mut buf = Vec::new();
+        for chunk in refs.chunks(PREDICT_BATCH) {
+            set.fill_inputs(chunk, len, &mut buf);
+            let (pos, h) = self.forward_raw(&mut buf, chunk.len(), true)?;
+            emb.extend(h);
+            for (p, t) in pos.iter().zip(&truth[residual.len()..]) {
+                residual.push([t[0] - p[0], t[1] - p[1]]);
+            }
+        }
+        let groups: Vec<usize> = refs.iter().map(|r| r.trace).collect();
+        UncertaintyHead::fit_grouped(
+            &emb,
+            self.config.network.hidden(),
+            &residual,
+            &groups,
+            cfg,
+            &self.weights_sha256,
+        )
+    }
+
+    /// Positions with their Gaussian uncertainty for the windows `refs` of a raw `set`;
+    /// an error if the run has no uncertainty head.
+    pub fn estimate_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<Vec<Estimate>> {
+        let head = self.head.as_ref().ok_or_else(|| {
+            ModelError::Input(format!(
+                "the model has no uncertainty head ({UNCERTAINTY_FILE}); training fits one when it has a validation split"
+            ))
+        })?;
+        self.check_set(set, refs)?;
+        let len = self.config.window.len;
+        let mut out = Vec::with_capacity(refs.len());
+        let mut buf = Vec::new();
+        for chunk in refs.chunks(PREDICT_BATCH) {
+            set.fill_inputs(chunk, len, &mut buf);
+            self.run_normalising_estimates(head, &mut buf, chunk.len(), &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// [`Localizer::locate`] with the uncertainty of every position: `(t_s, estimate)`.
+    pub fn locate_estimates(&self, trace: &Trace, stride: usize) -> Result<Vec<(f64, Estimate)>> {
+        let (set, refs) = self.trace_windows(trace, stride)?;
+        let est = self.estimate_set(&set, &refs)?;
+        Ok(self.timed(trace, &refs, est))
     }
 
     /// Positions (m) of `n` raw (unnormalised) feature windows laid out `[n, C, W]`
@@ -145,6 +277,19 @@ impl Localizer {
 
     /// Positions (m) of the windows `refs` of a raw (unnormalised) `set`, batched.
     pub fn predict_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<Vec<[f64; 2]>> {
+        self.check_set(set, refs)?;
+        let len = self.config.window.len;
+        let mut out = Vec::with_capacity(refs.len());
+        let mut buf = Vec::new();
+        for chunk in refs.chunks(PREDICT_BATCH) {
+            set.fill_inputs(chunk, len, &mut buf);
+            self.run_normalising(&mut buf, chunk.len(), &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Errors unless `set` has the model's channels and every window of `refs` fits it.
+    fn check_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<()> {
         if !set.is_empty() && set.channels() != self.channels() {
             return Err(ModelError::Input(format!(
                 "sequence set has {} channels, the model takes {} (`{}` features)",
@@ -161,13 +306,7 @@ impl Localizer {
                 "window {r:?} does not fit the set (window length {len})"
             )));
         }
-        let mut out = Vec::with_capacity(refs.len());
-        let mut buf = Vec::new();
-        for chunk in refs.chunks(PREDICT_BATCH) {
-            set.fill_inputs(chunk, len, &mut buf);
-            self.run_normalising(&mut buf, chunk.len(), &mut out)?;
-        }
-        Ok(out)
+        Ok(())
     }
 
     /// Positions along a trace every training stride ([`Localizer::locate`] with
@@ -179,6 +318,22 @@ impl Localizer {
     /// Positions along a trace: features by the stored pipeline, a window ending every
     /// `stride` samples; returns (time of the window's last sample in s, position in m).
     pub fn locate(&self, trace: &Trace, stride: usize) -> Result<Vec<(f64, [f64; 2])>> {
+        let (set, refs) = self.trace_windows(trace, stride)?;
+        let pos = self.predict_set(&set, &refs)?;
+        Ok(self.timed(trace, &refs, pos))
+    }
+
+    /// Pairs each window's value with the trace time of the window's last sample.
+    fn timed<T>(&self, trace: &Trace, refs: &[WindowRef], values: Vec<T>) -> Vec<(f64, T)> {
+        let p = &self.config.pipeline;
+        refs.iter()
+            .zip(values)
+            .map(|(r, v)| (trace.t_s[p.source_index(r.end)], v))
+            .collect()
+    }
+
+    /// The features of `trace` by the stored pipeline and a window ending every `stride`.
+    fn trace_windows(&self, trace: &Trace, stride: usize) -> Result<(SequenceSet, Vec<WindowRef>)> {
         if stride == 0 {
             return Err(ModelError::config("stride", "must be at least 1"));
         }
@@ -195,12 +350,7 @@ impl Localizer {
             },
             None,
         );
-        let pos = self.predict_set(&set, &refs)?;
-        Ok(refs
-            .iter()
-            .zip(pos)
-            .map(|(r, p)| (trace.t_s[r.end], p))
-            .collect())
+        Ok((set, refs))
     }
 }
 
@@ -228,6 +378,8 @@ pub struct StreamLocator {
     every: usize,
     channels: Vec<VecDeque<f32>>,
     since_last: usize,
+    block: Vec<f64>,
+    block_n: usize,
     buf: Vec<f32>,
 }
 
@@ -258,6 +410,8 @@ impl StreamLocator {
             every,
             channels: vec![VecDeque::with_capacity(w + 1); loc.channels()],
             since_last: 0,
+            block: vec![0.0; loc.channels()],
+            block_n: 0,
             buf: Vec::with_capacity(w * loc.channels()),
         })
     }
@@ -299,13 +453,24 @@ impl StreamLocator {
             }
         };
         let w = self.loc.window().len;
-        for (ch, v) in self.channels.iter_mut().zip(values) {
+        self.since_last += 1;
+        // A decimating pipeline feeds block means (as `Pipeline::sequences` does).
+        let d = self.loc.pipeline().decimate.max(1);
+        for (b, v) in self.block.iter_mut().zip(&values) {
+            *b += f64::from(*v);
+        }
+        self.block_n += 1;
+        if self.block_n < d {
+            return Ok(None);
+        }
+        for (ch, b) in self.channels.iter_mut().zip(self.block.iter_mut()) {
             if ch.len() == w {
                 ch.pop_front();
             }
-            ch.push_back(v);
+            ch.push_back((*b / d as f64) as f32);
+            *b = 0.0;
         }
-        self.since_last += 1;
+        self.block_n = 0;
         if self.channels[0].len() < w || self.since_last < self.every {
             return Ok(None);
         }
@@ -481,36 +646,51 @@ mod tests {
         );
     }
 
+    /// Pushes every sample of `t` into a stream over `loc` yielding every `every` samples.
+    fn stream_all(loc: &Localizer, t: &Trace, every: usize) -> Vec<(f64, [f64; 2])> {
+        let mut s = StreamLocator::new(loc, every).unwrap();
+        let v = |x: &[f64]| [x[0], x[1], x[2]];
+        (0..t.len())
+            .filter_map(|i| {
+                let (m, a) = (v(t.mag_ut[i].as_slice()), v(t.acc_ms2[i].as_slice()));
+                s.push(t.t_s[i], m, a, None).unwrap()
+            })
+            .collect()
+    }
+
+    fn assert_same_positions(a: &[(f64, [f64; 2])], b: &[(f64, [f64; 2])], what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (a, b) in a.iter().zip(b) {
+            assert_eq!(a.0, b.0);
+            assert!(
+                (a.1[0] - b.1[0]).abs() < 1e-4 && (a.1[1] - b.1[1]).abs() < 1e-4,
+                "{what}: {a:?} vs {b:?}"
+            );
+        }
+    }
+
     #[test]
     fn stream_matches_offline_when_gravity_is_steady() {
         for features in [FeatureSet::Raw, FeatureSet::Inv] {
             let (_d, loc) = saved(features);
             let t = trace(120);
             let offline = loc.locate(&t, 10).unwrap();
-            let mut s = StreamLocator::new(&loc, 10).unwrap();
-            let mut online = Vec::new();
-            for i in 0..t.len() {
-                let v = |x: &[f64]| [x[0], x[1], x[2]];
-                if let Some(p) = s
-                    .push(
-                        t.t_s[i],
-                        v(t.mag_ut[i].as_slice()),
-                        v(t.acc_ms2[i].as_slice()),
-                        None,
-                    )
-                    .unwrap()
-                {
-                    online.push(p);
-                }
-            }
-            assert_eq!(online.len(), offline.len(), "{features}");
-            for (a, b) in online.iter().zip(&offline) {
-                assert_eq!(a.0, b.0);
-                assert!(
-                    (a.1[0] - b.1[0]).abs() < 1e-4 && (a.1[1] - b.1[1]).abs() < 1e-4,
-                    "{features}: {a:?} vs {b:?}"
-                );
-            }
+            assert_same_positions(&stream_all(&loc, &t, 10), &offline, features.name());
+        }
+    }
+
+    #[test]
+    fn decimated_stream_matches_offline_and_times_are_block_ends() {
+        for features in [FeatureSet::Raw, FeatureSet::Inv] {
+            let (mut cfg, net) = model(features);
+            cfg.pipeline.decimate = 3;
+            let loc = Localizer::from_parts(cfg, net).unwrap();
+            let t = trace(360);
+            let offline = loc.locate(&t, 2).unwrap();
+            assert!(!offline.is_empty());
+            let w = loc.window().len;
+            assert_eq!(offline[0].0, t.t_s[3 * (w - 1) + 2]);
+            assert_same_positions(&stream_all(&loc, &t, 6), &offline, features.name());
         }
     }
 }

@@ -161,14 +161,19 @@ pub struct MagNet {
 impl MagNet {
     /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        self.out.forward(self.embed(x)) // [b, 2]
+    }
+
+    /// `[batch, channels, time]` -> `[batch, hidden]`: the activations of the hidden dense
+    /// layer, which the output layer (and an uncertainty head) reads.
+    pub fn embed(&self, x: Tensor<3>) -> Tensor<2> {
         let mut h = x; // [b, c_in, t]
         for conv in &self.convs {
             h = self.relu.forward(conv.forward(h)); // [b, filters, t]
         }
         let [b, c, _] = h.dims();
         let h = h.mean_dim(2).reshape([b, c]); // [b, c_last]
-        let h = self.relu.forward(self.dense.forward(h)); // [b, hidden]
-        self.out.forward(h) // [b, 2]
+        self.relu.forward(self.dense.forward(h)) // [b, hidden]
     }
 
     /// The same network computing its convolutions with `imp`.

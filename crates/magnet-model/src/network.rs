@@ -108,6 +108,14 @@ impl NetworkConfig {
         }
     }
 
+    /// Width of the hidden activations the output layer reads ([`Network::forward_embed`]).
+    pub fn hidden(&self) -> usize {
+        match self {
+            NetworkConfig::MagNet(c) => c.hidden,
+            NetworkConfig::Lstm(c) => c.hidden,
+        }
+    }
+
     /// Validates sizes.
     pub fn check(&self) -> Result<()> {
         match self {
@@ -180,6 +188,22 @@ impl Network {
             Network::MagNet(n) => n.forward(x),
             Network::Lstm(n) => n.forward(x),
         }
+    }
+
+    /// `[batch, channels, time]` -> (`[batch, 2]` normalised positions, `[batch, hidden]`
+    /// activations the output layer reads), from one pass.
+    pub fn forward_embed(&self, x: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+        let (h, out) = match self {
+            Network::MagNet(n) => {
+                let h = n.embed(x);
+                (h.clone(), n.out.forward(h))
+            }
+            Network::Lstm(n) => {
+                let h = n.embed(x);
+                (h.clone(), n.out.forward(h))
+            }
+        };
+        (out, h)
     }
 
     /// The same network with convolutions computed by `imp` (no effect on LSTM).

@@ -29,6 +29,7 @@ use crate::conv::ConvImpl;
 use crate::error::{ModelError, Result};
 use crate::magnet::ConvLayer;
 use crate::network::{Arch, Network, NetworkConfig};
+use crate::uncertainty::{HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 
 /// Training loss on the normalised (x, y).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -494,6 +495,70 @@ fn euclid_sum(nz: &Normalizer, out: &[f32], truth: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
+/// Normalised outputs (flat `[n, 2]`) and hidden activations (flat `[n, hidden]`, with
+/// `hidden`) of `net` for `refs` of `set`, in batches of `batch`.
+pub(crate) fn predict_normalised_embed(
+    net: &Network,
+    set: &SequenceSet,
+    refs: &[WindowRef],
+    len: usize,
+    batch: usize,
+    device: &Device,
+) -> Result<(Vec<f32>, Vec<f32>, usize)> {
+    let c = set.channels();
+    let mut buf = Vec::new();
+    let mut out = Vec::with_capacity(refs.len() * 2);
+    let mut emb = Vec::new();
+    let mut hidden = 0;
+    let vec = |t: Tensor<2>| {
+        t.into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| ModelError::Input(format!("network output: {e:?}")))
+    };
+    for chunk in refs.chunks(batch.max(1)) {
+        set.fill_inputs(chunk, len, &mut buf);
+        let x = Tensor::<3>::from_data(TensorData::new(buf.clone(), [chunk.len(), c, len]), device);
+        let (y, h) = net.forward_embed(x);
+        hidden = h.dims()[1];
+        out.extend_from_slice(&vec(y)?);
+        emb.extend_from_slice(&vec(h)?);
+    }
+    Ok((out, emb, hidden))
+}
+
+/// Fits the Gaussian uncertainty head of the best weights on the validation windows.
+fn fit_uncertainty(
+    network: &NetworkConfig,
+    best: &[u8],
+    val: &Windows,
+    nz: &Normalizer,
+    len: usize,
+    run_dir: &Path,
+) -> Result<UncertaintyHead> {
+    let device = Device::flex();
+    let what = run_dir.join(artifact::WEIGHTS_FILE);
+    let net = artifact::network_from_bytes(network, best, &device, &what)?;
+    let (out, emb, hidden) =
+        predict_normalised_embed(&net, &val.set, &val.refs, len, 256, &device)?;
+    let residual: Vec<[f64; 2]> = out
+        .chunks_exact(2)
+        .zip(&val.truth_m)
+        .map(|(o, t)| {
+            let p = nz.target_to_pos([o[0], o[1]]);
+            [t[0] - p[0], t[1] - p[1]]
+        })
+        .collect();
+    let groups: Vec<usize> = val.refs.iter().map(|r| r.trace).collect();
+    UncertaintyHead::fit_grouped(
+        &emb,
+        hidden,
+        &residual,
+        &groups,
+        HeadFitConfig::default(),
+        &artifact::sha256_hex(best),
+    )
+}
+
 /// Normalised outputs of `net` for `refs` of `set`, in batches of `batch` (flat `[n, 2]`).
 pub(crate) fn predict_normalised(
     net: &Network,
@@ -503,19 +568,7 @@ pub(crate) fn predict_normalised(
     batch: usize,
     device: &Device,
 ) -> Result<Vec<f32>> {
-    let c = set.channels();
-    let mut buf = Vec::new();
-    let mut out = Vec::with_capacity(refs.len() * 2);
-    for chunk in refs.chunks(batch.max(1)) {
-        set.fill_inputs(chunk, len, &mut buf);
-        let x = Tensor::<3>::from_data(TensorData::new(buf.clone(), [chunk.len(), c, len]), device);
-        let y = net.forward(x).into_data();
-        let v = y
-            .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Input(format!("network output: {e:?}")))?;
-        out.extend_from_slice(&v);
-    }
-    Ok(out)
+    Ok(predict_normalised_embed(net, set, refs, len, batch, device)?.0)
 }
 
 /// The training loop on precomputed (raw, unnormalised) sequence sets.
@@ -775,6 +828,19 @@ pub fn fit(
             window: p.window,
             normalizer: nz.clone(),
         };
+        // The head is written before meta.json, the run's commit marker.
+        let head_path = run_dir.join(UNCERTAINTY_FILE);
+        match std::fs::remove_file(&head_path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(ModelError::io(&head_path, e)),
+        }
+        if !val.refs.is_empty() {
+            match fit_uncertainty(&network, best, &val, &nz, len, run_dir) {
+                Ok(head) => head.save(run_dir)?,
+                Err(e) => tracing::warn!("no uncertainty head: {e}"),
+            }
+        }
         artifact::save(run_dir, &cfg, best, p.seed)?;
     }
     Ok(TrainOutcome {

@@ -3,6 +3,7 @@ use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
 use magcore::rotation::RotationSpec;
 use magnet_model::Localizer;
+use magnet_model::uncertainty::HeadFitConfig;
 use serde_json::json;
 
 use crate::cli::EvalArgs;
@@ -14,7 +15,14 @@ use crate::settings::parse;
 
 /// Runs `magcli eval`.
 pub fn run(a: &EvalArgs) -> Result<()> {
-    let loc = Localizer::load(&a.model)
+    if a.fit_uncertainty {
+        // A stale or malformed head must not stop its own replacement.
+        let old = a.model.join(magnet_model::uncertainty::UNCERTAINTY_FILE);
+        if old.exists() {
+            std::fs::remove_file(&old).with_context(|| format!("removing {}", old.display()))?;
+        }
+    }
+    let mut loc = Localizer::load(&a.model)
         .with_context(|| format!("loading model {}", a.model.display()))?;
     if let Some(f) = &a.features {
         loc.check_features(parse::<FeatureSet>("--features", f)?)?;
@@ -45,6 +53,20 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         let split = job::split(&job.split, &loaded, &ids, job.train.seed)?;
         let test = split.test.iter().map(|&i| prepared[i].clone()).collect();
         let train: Vec<_> = split.train.iter().map(|&i| prepared[i].clone()).collect();
+        if a.fit_uncertainty {
+            let val: Vec<_> = split.val.iter().map(|&i| prepared[i].clone()).collect();
+            let set = pipeline.sequences(&val, &RotationSpec::None, 0)?;
+            let refs = set.windows(job.train.window, None);
+            if refs.is_empty() {
+                return Err(usage(format!(
+                    "--fit-uncertainty: the run's split has no validation window ({} validation traces)",
+                    val.len()
+                )));
+            }
+            let head = loc.fit_uncertainty(&set, &refs, HeadFitConfig::default())?;
+            head.save(&a.model)?;
+            loc = loc.with_uncertainty(Some(head))?;
+        }
         (test, Some(train), loaded.label)
     };
     let ev = evaluate::evaluate(&loc, &test, &rot, a.seed, job.test_stride)?;
@@ -71,7 +93,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v.get("epochs").cloned());
+    let unc = evaluate::calibration(&loc, &ev);
     let m = json!({
+        "uncertainty": unc,
         "test_mae_m": ev.stats.mae_m,
         "test_median_m": ev.stats.median_m,
         "test_p90_m": ev.stats.p90_m,
@@ -93,6 +117,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             ev.stats.n,
             mean_guess.map_or("-".into(), |g| format!("{g:.2} m"))
         );
+        if let Some(u) = &unc {
+            println!("{}", u.summary());
+        }
     }
     Ok(())
 }

@@ -5,6 +5,7 @@ use crate::cli::{Cli, Command};
 
 pub mod bench;
 pub mod eval;
+pub mod export;
 pub mod info;
 pub mod pf;
 pub mod plot;
@@ -27,5 +28,6 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Plot(a) => plot::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Pf(a) => pf::run(a),
+        Command::Export(a) => export::run(a),
     }
 }

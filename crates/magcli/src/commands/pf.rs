@@ -6,8 +6,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use magcore::Trace;
-use magcore::particle::{EvalConfig, Localisation, ParticleConfig, evaluate_traces};
+use magcore::particle::{EvalConfig, Localisation, ParticleConfig, WindowFix, evaluate_traces};
 use magcore::pipeline::trace_id;
+use magnet_model::Localizer;
 use serde_json::json;
 
 use crate::cli::DataArgs;
@@ -20,9 +21,26 @@ pub struct PfArgs {
     #[command(flatten)]
     pub source: DataArgs,
     /// Split by trace: `fraction:TRAIN:VAL` (the rest is test; validation traces are not
-    /// used), a manifest JSON file, or `auto`.
-    #[arg(long, value_name = "SPEC", default_value = "fraction:0.7:0.0")]
-    pub split: String,
+    /// used), a manifest JSON file, or `auto` [default: fraction:0.7:0.0, or the split.json
+    /// of `--model`].
+    #[arg(long, value_name = "SPEC")]
+    pub split: Option<String>,
+    /// A trained run directory: its window predictions, with the uncertainty head's
+    /// covariance, weight the particles beside the map (its test split is used).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub model: Option<PathBuf>,
+    /// Windows of `--model` end every N samples of the trace (whole blocks for a
+    /// decimating model).
+    #[arg(long, value_name = "N", default_value_t = 50)]
+    pub cnn_stride: usize,
+    /// Multiplies the uncertainty head's standard deviation (overlapping windows have
+    /// correlated errors; > 1 trusts each one less).
+    #[arg(long, value_name = "F", default_value_t = 2.0)]
+    pub cnn_sigma_scale: f64,
+    /// Ignore the magnetic map: particles are weighted by the walkable area and `--model`'s
+    /// predictions only.
+    #[arg(long, requires = "model")]
+    pub no_map: bool,
     /// Seed of the split and of the filter (test trace k runs with seed N + k).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
@@ -55,7 +73,16 @@ pub fn run(a: &PfArgs) -> Result<()> {
         PathBuf::from("runs").join(format!("pf-{}-seed{}", loaded.label, a.seed))
     });
     let ids: Vec<String> = loaded.traces.iter().map(|t| trace_id(&t.meta)).collect();
-    let split = job::split(&a.split, &loaded, &ids, a.seed)?;
+    let loc = match &a.model {
+        Some(m) => Some(Localizer::load(m).with_context(|| format!("--model {}", m.display()))?),
+        None => None,
+    };
+    let spec = match (&a.split, &a.model) {
+        (Some(s), _) => s.clone(),
+        (None, Some(m)) => m.join("split.json").display().to_string(),
+        (None, None) => "fraction:0.7:0.0".to_string(),
+    };
+    let split = job::split(&spec, &loaded, &ids, a.seed)?;
     split.check(ids.len())?;
     if split.train.is_empty() || split.test.is_empty() {
         return Err(usage(format!(
@@ -65,11 +92,22 @@ pub fn run(a: &PfArgs) -> Result<()> {
             split.test.len()
         )));
     }
+    if !(a.cnn_sigma_scale.is_finite() && a.cnn_sigma_scale > 0.0) || a.cnn_stride == 0 {
+        return Err(usage(
+            "--cnn-sigma-scale must be a positive number and --cnn-stride at least 1",
+        ));
+    }
+    let defaults = ParticleConfig::default();
     let cfg = EvalConfig {
         particle: ParticleConfig {
             n_particles: a.particles,
             seed: a.seed,
-            ..ParticleConfig::default()
+            likelihood_power: if a.no_map {
+                0.0
+            } else {
+                defaults.likelihood_power
+            },
+            ..defaults
         },
         snapshot_traces: a.trace_plots,
         ..EvalConfig::default()
@@ -89,12 +127,17 @@ pub fn run(a: &PfArgs) -> Result<()> {
     magcore::cache::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
 
     let started = Instant::now();
+    let cnn = match &loc {
+        Some(loc) => Some(window_fixes(loc, &loaded.traces, &split.test, a)?),
+        None => None,
+    };
     let pb = crate::progress::bar(split.test.len() as u64, "localising");
     let (floor, ev) = evaluate_traces(
         &cfg,
         &loaded.traces,
         &split.train,
         &split.test,
+        cnn.as_ref().map(|c| c.fixes.as_slice()),
         |l: &Localisation| {
             pb.inc(1);
             tracing::info!(
@@ -155,6 +198,21 @@ pub fn run(a: &PfArgs) -> Result<()> {
             ("step_length_scale", json!(floor.calibration.length_scale)),
             ("walkable_m2", json!(floor.walkable.area_m2())),
             ("seconds", json!(seconds)),
+            ("map", json!(!a.no_map)),
+            (
+                "model",
+                json!(a.model.as_ref().map(|m| m.display().to_string())),
+            ),
+            (
+                "window_only_mae_m",
+                json!(cnn.as_ref().map(|c| c.window_mae_m)),
+            ),
+            ("window_only_windows", json!(cnn.as_ref().map(|c| c.n))),
+            ("cnn_stride", json!(a.model.as_ref().map(|_| a.cnn_stride))),
+            (
+                "cnn_sigma_scale",
+                json!(a.model.as_ref().map(|_| a.cnn_sigma_scale)),
+            ),
             ("figures", json!(figures)),
             ("out", json!(dir.display().to_string())),
         ] {
@@ -180,6 +238,13 @@ pub fn run(a: &PfArgs) -> Result<()> {
         seconds,
         dir.display()
     );
+    let summary = match &cnn {
+        Some(c) => format!(
+            "{summary} | window-only CNN {:.2} m on {} windows",
+            c.window_mae_m, c.n
+        ),
+        None => summary,
+    };
     rundir::log(&dir, &summary);
     if a.json {
         println!("{}", serde_json::to_string(&m)?);
@@ -187,6 +252,50 @@ pub fn run(a: &PfArgs) -> Result<()> {
         println!("{summary}");
     }
     Ok(())
+}
+
+/// A model's window predictions on the test traces, as particle-filter measurements.
+struct CnnFixes {
+    /// Per test trace: (time, position, σ).
+    fixes: Vec<Vec<WindowFix>>,
+    /// Mean error of the window predictions themselves.
+    window_mae_m: f64,
+    /// Windows predicted.
+    n: usize,
+}
+
+fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -> Result<CnnFixes> {
+    let (mut sum, mut n) = (0.0, 0usize);
+    let mut fixes = Vec::with_capacity(test.len());
+    for &i in test {
+        let t = &traces[i];
+        let stride = (a.cnn_stride / loc.pipeline().decimate.max(1)).max(1);
+        let est = loc.locate_estimates(t, stride)?;
+        let mut f = Vec::with_capacity(est.len());
+        let mut k = 0usize;
+        for (ts, e) in est {
+            // The truth at the window's last sample (times come from `t.t_s`).
+            while k + 1 < t.t_s.len() && t.t_s[k] < ts {
+                k += 1;
+            }
+            let p = t.pos_m[k];
+            sum += (e.pos[0] - p[0]).hypot(e.pos[1] - p[1]);
+            n += 1;
+            f.push((ts, e.pos, a.cnn_sigma_scale * e.sd_iso_m()));
+        }
+        fixes.push(f);
+    }
+    if n == 0 {
+        return Err(usage(format!(
+            "--model: no test trace is longer than the model's window of {} samples",
+            loc.window().len
+        )));
+    }
+    Ok(CnnFixes {
+        fixes,
+        window_mae_m: sum / n as f64,
+        n,
+    })
 }
 
 /// Writes one row per sample of every test trace.

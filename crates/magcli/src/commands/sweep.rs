@@ -200,6 +200,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         batch_size: None,
         lr: None,
         stride: None,
+        decimate: None,
         json: false,
     };
     let base = TrainJob::resolve(&targs)?;

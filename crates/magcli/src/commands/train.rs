@@ -171,6 +171,7 @@ pub fn train_on(
         .collect();
     let cov: Coverage = evaluate::coverage(&train_pos, &ev);
     write_errors(&dir.join("test_errors.csv"), &ev)?;
+    let unc = evaluate::calibration(&loc, &ev);
     let m = json!({
         "test_mae_m": ev.stats.mae_m,
         "test_median_m": ev.stats.median_m,
@@ -184,6 +185,7 @@ pub fn train_on(
         "covered_fraction": cov.covered_fraction,
         "test_covered_mae_m": cov.covered_mae_m,
         "test_uncovered_mae_m": cov.uncovered_mae_m,
+        "uncertainty": unc,
         "val_mae_m": outcome.best_mae_m,
         "best_epoch": outcome.best_epoch,
         "epochs": outcome.epochs_done,
@@ -212,19 +214,32 @@ pub fn train_on(
         dir.display()
     );
     rundir::log(&dir, &summary);
+    if let Some(u) = &unc {
+        rundir::log(&dir, &u.summary());
+    }
     if !quiet_stdout {
         println!("{summary}");
+        if let Some(u) = &unc {
+            println!("{}", u.summary());
+        }
     }
     Ok(m)
 }
 
 /// Writes per-window errors (trace, t, true and predicted position, error).
 pub fn write_errors(path: &Path, ev: &evaluate::Evaluation) -> Result<()> {
-    let mut s = String::from("trace,end,x_true,y_true,x_pred,y_pred,error_m\n");
-    for ((r, t), p) in ev.refs.iter().zip(&ev.truth).zip(&ev.pred) {
+    let mut s = String::from("trace,end,x_true,y_true,x_pred,y_pred,error_m,sd_x_m,sd_y_m,rho\n");
+    for (k, ((r, t), p)) in ev.refs.iter().zip(&ev.truth).zip(&ev.pred).enumerate() {
         let e = (p[0] - t[0]).hypot(p[1] - t[1]);
+        let unc = ev
+            .estimates
+            .as_ref()
+            .and_then(|v| v.get(k))
+            .map_or(",,".to_string(), |u| {
+                format!("{:.3},{:.3},{:.4}", u.sd_m[0], u.sd_m[1], u.rho)
+            });
         s.push_str(&format!(
-            "{},{},{:.3},{:.3},{:.3},{:.3},{:.4}\n",
+            "{},{},{:.3},{:.3},{:.3},{:.3},{:.4},{unc}\n",
             ev.set.trace_ids[r.trace], r.end, t[0], t[1], p[0], p[1], e
         ));
     }

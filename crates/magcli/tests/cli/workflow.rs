@@ -44,6 +44,16 @@ fn tiny_run() -> &'static PathBuf {
         ] {
             assert!(m.get(key).is_some(), "metrics lack {key}: {m}");
         }
+        // sim-csl's automatic split has validation traces, so the run has an uncertainty
+        // head and its test calibration is reported.
+        let u = &m["uncertainty"]["head"];
+        for key in ["inside_68", "inside_95"] {
+            let v = u[key].as_f64().unwrap_or_else(|| panic!("no {key}: {m}"));
+            assert!((0.0..=1.0).contains(&v), "{m}");
+        }
+        assert!(u["inside_95"].as_f64() >= u["inside_68"].as_f64(), "{m}");
+        assert!(u["median_sd_m"].as_f64().is_some_and(|s| s > 0.0), "{m}");
+        assert!(m["uncertainty"]["constant"]["mean_nll"].is_f64(), "{m}");
         run
     })
 }
@@ -84,6 +94,7 @@ fn train_writes_a_complete_run_directory() {
         "split.json",
         "log.txt",
         "test_errors.csv",
+        "uncertainty.json",
     ] {
         assert!(run.join(f).exists(), "run dir lacks {f}");
     }
@@ -392,4 +403,52 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
         .arg(&run)
         .assert()
         .success();
+}
+
+#[test]
+fn pf_with_a_model_weights_particles_by_its_windows() {
+    let run = tiny_run();
+    let dir = shared_dir().join("pf-model");
+    let out = magcli()
+        .args([
+            "pf",
+            "--building",
+            "sim-csl",
+            "--particles",
+            "1000",
+            "--trace-plots",
+            "0",
+        ])
+        .args(["--json", "--model"])
+        .arg(run)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = json_out(&out);
+    assert!(
+        m["window_only_mae_m"].as_f64().is_some_and(|v| v > 0.0),
+        "{m}"
+    );
+    assert!(
+        m["window_only_windows"].as_u64().is_some_and(|v| v > 0),
+        "{m}"
+    );
+    // The model's own split: its test traces.
+    let split: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("split.json")).unwrap()).unwrap();
+    let n_test = split["test"].as_array().map(Vec::len).unwrap();
+    assert_eq!(m["test_traces"].as_u64(), Some(n_test as u64), "{m}");
+    assert!(m["pf_online_mae_m"].as_f64().is_some(), "{m}");
+    magcli()
+        .args(["pf", "--building", "sim-csl", "--no-map", "--out"])
+        .arg(shared_dir().join("pf-nomap"))
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--model"));
 }
