@@ -15,10 +15,85 @@ const MAX_CLOUD_POINTS: usize = 1500;
 /// Width added right of the floor for the legend, as a fraction of the floor's width.
 const LEGEND_ROOM: f64 = 0.3;
 
+/// Most cells of a floor image on its long side (blocks of pixels are averaged).
+const FLOOR_IMAGE_CELLS: usize = 320;
+
+/// A floor plan raster covering `[0, W] x [0, H]` m (the ILC `floor_image.png`: origin at
+/// its bottom-left, y up), averaged into blocks for drawing.
+pub struct FloorImage {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Colours, row-major from the top row.
+    pub rgb: Vec<RGBColor>,
+    /// Floor size `[W, H]`, m.
+    pub size_m: [f64; 2],
+}
+
+impl FloorImage {
+    /// Reads a PNG (any colour type; alpha composited on white).
+    pub fn load(path: &Path, size_m: [f64; 2]) -> Result<FloorImage> {
+        let err = |e: &dyn std::fmt::Display| anyhow!("{}: {e}", path.display());
+        let file = std::fs::File::open(path).map_err(|e| err(&e))?;
+        let mut dec = png::Decoder::new(std::io::BufReader::new(file));
+        dec.set_transformations(png::Transformations::normalize_to_color8());
+        let mut reader = dec.read_info().map_err(|e| err(&e))?;
+        let mut buf = vec![0u8; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).map_err(|e| err(&e))?;
+        let (w, h) = (info.width as usize, info.height as usize);
+        let ch = match info.color_type {
+            png::ColorType::Grayscale => 1,
+            png::ColorType::GrayscaleAlpha => 2,
+            png::ColorType::Rgb => 3,
+            png::ColorType::Rgba => 4,
+            other => return Err(err(&format!("unsupported PNG colour type {other:?}"))),
+        };
+        if w == 0 || h == 0 || info.line_size < w * ch {
+            return Err(err(&"empty or truncated image"));
+        }
+        let k = w.max(h).div_ceil(FLOOR_IMAGE_CELLS).max(1);
+        let (nx, ny) = (w.div_ceil(k), h.div_ceil(k));
+        let mut rgb = Vec::with_capacity(nx * ny);
+        for cy in 0..ny {
+            for cx in 0..nx {
+                let mut acc = [0.0f64; 3];
+                let mut n = 0.0;
+                for y in cy * k..((cy + 1) * k).min(h) {
+                    for x in cx * k..((cx + 1) * k).min(w) {
+                        let px = &buf[y * info.line_size + x * ch..][..ch];
+                        let (c, a) = match ch {
+                            1 => ([px[0]; 3], 255),
+                            2 => ([px[0]; 3], px[1]),
+                            3 => ([px[0], px[1], px[2]], 255),
+                            _ => ([px[0], px[1], px[2]], px[3]),
+                        };
+                        let a = f64::from(a) / 255.0;
+                        for (s, v) in acc.iter_mut().zip(c) {
+                            *s += a * f64::from(v) + (1.0 - a) * 255.0;
+                        }
+                        n += 1.0;
+                    }
+                }
+                let m = |v: f64| (v / n).round().clamp(0.0, 255.0) as u8;
+                rgb.push(RGBColor(m(acc[0]), m(acc[1]), m(acc[2])));
+            }
+        }
+        Ok(FloorImage {
+            nx,
+            ny,
+            rgb,
+            size_m,
+        })
+    }
+}
+
 /// What one figure shows.
 pub struct PfFigure<'a> {
     /// Caption.
     pub title: String,
+    /// The floor plan drawn under everything, when the data set has one.
+    pub floor_image: Option<&'a FloorImage>,
     /// Shown area `[x0, x1, y0, y1]`, m (e.g. the floor's `[0, W] x [0, H]`).
     pub extent_m: [f64; 4],
     /// Walkable grid drawn as the floor background.
@@ -121,9 +196,28 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
         .y_desc("y (m)")
         .draw()
         .map_err(|e| err(&e))?;
+    // The floor plan, lightened so that what is drawn over it stays readable.
+    if let Some(img) = fig.floor_image {
+        let (cw, chh) = (img.size_m[0] / img.nx as f64, img.size_m[1] / img.ny as f64);
+        let light = |v: u8| 255 - (255 - v) / 2;
+        chart
+            .draw_series(img.rgb.iter().enumerate().map(|(i, c)| {
+                let (cx, cy) = ((i % img.nx) as f64, (i / img.nx) as f64);
+                let top = img.size_m[1] - cy * chh;
+                Rectangle::new(
+                    [(cx * cw, top - chh), ((cx + 1.0) * cw, top)],
+                    RGBColor(light(c.0), light(c.1), light(c.2)).filled(),
+                )
+            }))
+            .map_err(|e| err(&e))?;
+    }
     // Background: walkable cells, merged into runs along x.
     let g = fig.walkable;
-    let grey = RGBColor(222, 222, 222);
+    let grey = if fig.floor_image.is_some() {
+        RGBColor(150, 200, 150).mix(0.45)
+    } else {
+        RGBColor(222, 222, 222).mix(1.0)
+    };
     let mut runs = Vec::new();
     for j in 0..g.ny {
         let mut i = 0;
@@ -226,6 +320,36 @@ mod tests {
         );
     }
 
+    /// A 4 x 2 RGBA image: top row red, bottom row half-transparent black.
+    fn write_png(path: &Path) {
+        let f = std::fs::File::create(path).unwrap();
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), 4, 2);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().unwrap();
+        let mut px = Vec::new();
+        px.extend([255u8, 0, 0, 255].repeat(4));
+        px.extend([0u8, 0, 0, 128].repeat(4));
+        w.write_image_data(&px).unwrap();
+    }
+
+    #[test]
+    fn floor_image_keeps_rows_from_the_top_and_composites_alpha_on_white() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("floor_image.png");
+        write_png(&p);
+        let img = FloorImage::load(&p, [40.0, 20.0]).unwrap();
+        assert_eq!((img.nx, img.ny), (4, 2));
+        assert_eq!(img.rgb[0], RGBColor(255, 0, 0));
+        assert_eq!(img.rgb[4], RGBColor(127, 127, 127));
+        std::fs::write(&p, b"not a png").unwrap();
+        let e = FloorImage::load(&p, [40.0, 20.0])
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("floor_image.png"), "{e}");
+    }
+
     #[test]
     fn figure_is_a_png_with_the_floor_aspect() {
         let dir = tempfile::tempdir().unwrap();
@@ -234,8 +358,11 @@ mod tests {
         let cloud: Vec<[f64; 2]> = (0..3000)
             .map(|i| [(i % 20) as f64, 5.0 + (i % 3) as f64 * 0.3])
             .collect();
+        write_png(&dir.path().join("plan.png"));
+        let plan = FloorImage::load(&dir.path().join("plan.png"), [40.0, 20.0]).unwrap();
         let fig = PfFigure {
             title: "t".into(),
+            floor_image: Some(&plan),
             extent_m: [0.0, 40.0, 0.0, 20.0],
             walkable: &g,
             truth: &pos,

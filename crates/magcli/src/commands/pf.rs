@@ -13,6 +13,7 @@ use serde_json::json;
 
 use crate::cli::DataArgs;
 use crate::exit::usage;
+use crate::pfplot::FloorImage;
 use crate::{data, job, pfplot, rundir};
 
 /// `magcli pf`.
@@ -159,6 +160,10 @@ pub fn run(a: &PfArgs) -> Result<()> {
         &ev.traces,
     )?;
     let floor_wh = floor_size(&loaded.traces, &split.test);
+    let plan = match floor_wh {
+        Some(wh) if a.trace_plots > 0 => floor_image(&loaded.traces, &split.test, wh),
+        _ => None,
+    };
     let mut figures = Vec::new();
     for (k, l) in ev.traces.iter().take(a.trace_plots).enumerate() {
         let t = &loaded.traces[l.trace];
@@ -173,6 +178,7 @@ pub fn run(a: &PfArgs) -> Result<()> {
                     .ttff_s
                     .map_or("never".into(), |s| format!("{s:.0} s"))
             ),
+            floor_image: plan.as_ref(),
             extent_m: pfplot::extent(floor_wh, &floor.walkable, &t.pos_m),
             walkable: &floor.walkable,
             truth: &t.pos_m,
@@ -334,20 +340,37 @@ fn write_positions(
 
 /// `[W, H]` from `floor_info.json` of the ILC floor folder holding every test trace
 /// (`<floor>/path_data_files/<trace>.txt`); `None` for other data or mixed floors.
-fn floor_size(traces: &[Trace], test: &[usize]) -> Option<[f64; 2]> {
-    let floor_dir = |t: &Trace| {
+/// The ILC floor folder all `test` traces come from (`<floor>/path_data_files/<trace>`).
+fn floor_dir(traces: &[Trace], test: &[usize]) -> Option<PathBuf> {
+    let dir_of = |t: &Trace| {
         Path::new(&t.meta.source)
             .parent()?
             .parent()
             .map(Path::to_path_buf)
     };
-    let first = floor_dir(traces.get(*test.first()?)?)?;
+    let first = dir_of(traces.get(*test.first()?)?)?;
     if test
         .iter()
-        .any(|&i| traces.get(i).and_then(floor_dir).as_ref() != Some(&first))
+        .any(|&i| traces.get(i).and_then(dir_of).as_ref() != Some(&first))
     {
         return None;
     }
+    Some(first)
+}
+
+/// The floor plan image of an ILC floor, if there is one and it decodes.
+fn floor_image(traces: &[Trace], test: &[usize], size_m: [f64; 2]) -> Option<FloorImage> {
+    let path = floor_dir(traces, test)?.join("floor_image.png");
+    if !path.exists() {
+        return None;
+    }
+    FloorImage::load(&path, size_m)
+        .map_err(|e| tracing::warn!("floor plan not drawn: {e}"))
+        .ok()
+}
+
+fn floor_size(traces: &[Trace], test: &[usize]) -> Option<[f64; 2]> {
+    let first = floor_dir(traces, test)?;
     let text = std::fs::read_to_string(first.join("floor_info.json")).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     let info = v.get("map_info")?;
