@@ -234,13 +234,25 @@ impl Localizer {
                 "the model has no uncertainty head ({UNCERTAINTY_FILE}); training fits one when it has a validation split"
             ))
         })?;
+        self.batched(set, refs, |buf, n, out| {
+            self.run_normalising_estimates(head, buf, n, out)
+        })
+    }
+
+    /// Checks `refs` against `set`, then runs `run(inputs, n, out)` on batches of windows.
+    fn batched<T>(
+        &self,
+        set: &SequenceSet,
+        refs: &[WindowRef],
+        mut run: impl FnMut(&mut [f32], usize, &mut Vec<T>) -> Result<()>,
+    ) -> Result<Vec<T>> {
         self.check_set(set, refs)?;
         let len = self.config.window.len;
         let mut out = Vec::with_capacity(refs.len());
         let mut buf = Vec::new();
         for chunk in refs.chunks(PREDICT_BATCH) {
             set.fill_inputs(chunk, len, &mut buf);
-            self.run_normalising_estimates(head, &mut buf, chunk.len(), &mut out)?;
+            run(&mut buf, chunk.len(), &mut out)?;
         }
         Ok(out)
     }
@@ -277,15 +289,7 @@ impl Localizer {
 
     /// Positions (m) of the windows `refs` of a raw (unnormalised) `set`, batched.
     pub fn predict_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<Vec<[f64; 2]>> {
-        self.check_set(set, refs)?;
-        let len = self.config.window.len;
-        let mut out = Vec::with_capacity(refs.len());
-        let mut buf = Vec::new();
-        for chunk in refs.chunks(PREDICT_BATCH) {
-            set.fill_inputs(chunk, len, &mut buf);
-            self.run_normalising(&mut buf, chunk.len(), &mut out)?;
-        }
-        Ok(out)
+        self.batched(set, refs, |buf, n, out| self.run_normalising(buf, n, out))
     }
 
     /// Errors unless `set` has the model's channels and every window of `refs` fits it.
