@@ -274,9 +274,10 @@ impl Split {
             return Err(Error::data(
                 path,
                 format!(
-                    "unknown trace ids {unknown:?} (the data set has {} traces, e.g. {:?})",
+                    "unknown trace ids {unknown:?} (the data set has {} traces{}): was the manifest written for other data?",
                     ids.len(),
                     ids.first()
+                        .map_or(String::new(), |i| format!(", e.g. {i:?}"))
                 ),
             ));
         }
