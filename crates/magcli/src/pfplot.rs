@@ -7,8 +7,6 @@ use anyhow::{Result, anyhow};
 use magcore::floorplan::WalkableGrid;
 use plotters::prelude::*;
 
-// The same bundled font as `plot.rs` (whose registration is private to it).
-
 /// Most particles drawn per cloud (a random-free, evenly strided subset).
 const MAX_CLOUD_POINTS: usize = 1500;
 
@@ -147,15 +145,8 @@ fn cloud_color(k: usize, n: usize) -> RGBColor {
         k as f64 / (n - 1) as f64
     } else {
         0.0
-    } * 3.0;
-    let i = (t.floor() as usize).min(2);
-    let f = t - i as f64;
-    let (a, b) = (A[i], A[i + 1]);
-    RGBColor(
-        (a.0 + f * (b.0 - a.0)) as u8,
-        (a.1 + f * (b.1 - a.1)) as u8,
-        (a.2 + f * (b.2 - a.2)) as u8,
-    )
+    };
+    crate::plot::ramp(&A, t)
 }
 
 /// Draws `fig` to the PNG `path` (about 1000 px on the long side, the floor's aspect ratio).

@@ -143,10 +143,16 @@ fn colormap(t: f64) -> RGBColor {
         (94.0, 201.0, 98.0),
         (253.0, 231.0, 37.0),
     ];
-    let t = t.clamp(0.0, 1.0) * 4.0;
-    let i = (t.floor() as usize).min(3);
+    ramp(&A, t)
+}
+
+/// The colour at `t` in [0, 1] (clamped) of a ramp through `stops`, linear in between.
+pub(crate) fn ramp(stops: &[(f64, f64, f64)], t: f64) -> RGBColor {
+    let segments = stops.len().saturating_sub(1).max(1);
+    let t = t.clamp(0.0, 1.0) * segments as f64;
+    let i = (t.floor() as usize).min(segments - 1);
     let f = t - i as f64;
-    let (a, b) = (A[i], A[i + 1]);
+    let (a, b) = (stops[i], stops[(i + 1).min(stops.len() - 1)]);
     RGBColor(
         (a.0 + f * (b.0 - a.0)) as u8,
         (a.1 + f * (b.1 - a.1)) as u8,

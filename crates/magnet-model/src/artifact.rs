@@ -117,15 +117,20 @@ pub fn network_from_bytes(
         .map_err(|e| ModelError::record(what, e))
 }
 
+/// Removes `path`; a file that is not there is no error.
+pub(crate) fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(ModelError::io(path, e)),
+    }
+}
+
 /// Writes a run directory: weights and config first, `meta.json` last.
 pub fn save(dir: &Path, config: &ArtifactConfig, weights: &[u8], seed: u64) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
     let meta_path = dir.join(META_FILE);
-    match std::fs::remove_file(&meta_path) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(ModelError::io(&meta_path, e)),
-    }
+    remove_if_present(&meta_path)?;
     atomic_write(&dir.join(WEIGHTS_FILE), weights)?;
     write_json(&dir.join(CONFIG_FILE), config)?;
     let meta = Meta {

@@ -27,7 +27,9 @@ pub struct Localizer {
     config: ArtifactConfig,
     network: Network,
     head: Option<UncertaintyHead>,
-    weights_sha256: String,
+    /// SHA-256 of the weights file the network was loaded from (`None` for in-memory
+    /// networks: computed when a head is fitted).
+    weights_sha256: Option<String>,
     device: Device,
 }
 
@@ -44,7 +46,7 @@ impl Localizer {
             config: a.config,
             network: a.network,
             head,
-            weights_sha256: a.meta.sha256_weights,
+            weights_sha256: Some(a.meta.sha256_weights),
             device: Device::flex(),
         })
     }
@@ -56,12 +58,11 @@ impl Localizer {
                 "network and pipeline disagree on input channels".into(),
             ));
         }
-        let weights_sha256 = artifact::sha256_hex(&artifact::weights_bytes(&network)?);
         Ok(Localizer {
             config,
             network,
             head: None,
-            weights_sha256,
+            weights_sha256: None,
             device: Device::flex(),
         })
     }
@@ -215,6 +216,10 @@ impl Localizer {
                 residual.push([t[0] - p[0], t[1] - p[1]]);
             }
         }
+        let sha = match &self.weights_sha256 {
+            Some(s) => s.clone(),
+            None => artifact::sha256_hex(&artifact::weights_bytes(&self.network)?),
+        };
         let groups: Vec<usize> = refs.iter().map(|r| r.trace).collect();
         UncertaintyHead::fit_grouped(
             &emb,
@@ -222,7 +227,7 @@ impl Localizer {
             &residual,
             &groups,
             cfg,
-            &self.weights_sha256,
+            &sha,
         )
     }
 

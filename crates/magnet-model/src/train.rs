@@ -559,18 +559,6 @@ fn fit_uncertainty(
     )
 }
 
-/// Normalised outputs of `net` for `refs` of `set`, in batches of `batch` (flat `[n, 2]`).
-pub(crate) fn predict_normalised(
-    net: &Network,
-    set: &SequenceSet,
-    refs: &[WindowRef],
-    len: usize,
-    batch: usize,
-    device: &Device,
-) -> Result<Vec<f32>> {
-    Ok(predict_normalised_embed(net, set, refs, len, batch, device)?.0)
-}
-
 /// The training loop on precomputed (raw, unnormalised) sequence sets.
 ///
 /// `redraw(epoch)` (when given) returns a freshly rotated training set for epochs after
@@ -769,7 +757,8 @@ pub fn fit(
             None
         } else {
             let v = model.valid();
-            let out = predict_normalised(&v, &val.set, &val.refs, len, 256, &Device::flex())?;
+            let (out, _, _) =
+                predict_normalised_embed(&v, &val.set, &val.refs, len, 256, &Device::flex())?;
             Some(euclid_sum(&nz, &out, &val.truth_m) / val.refs.len() as f64)
         };
         let seen = st.seen.max(1) as f64;
@@ -829,12 +818,7 @@ pub fn fit(
             normalizer: nz.clone(),
         };
         // The head is written before meta.json, the run's commit marker.
-        let head_path = run_dir.join(UNCERTAINTY_FILE);
-        match std::fs::remove_file(&head_path) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(ModelError::io(&head_path, e)),
-        }
+        artifact::remove_if_present(&run_dir.join(UNCERTAINTY_FILE))?;
         if !val.refs.is_empty() {
             match fit_uncertainty(&network, best, &val, &nz, len, run_dir) {
                 Ok(head) => head.save(run_dir)?,
