@@ -67,7 +67,7 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
     // Return what the cache holds (sensor streams in f32), so a first run and a later run
     // reading the cache see identical data (resume and sweeps compare it).
     let bytes = magcore::cache::to_bytes(&data.traces)?;
-    if let Err(e) = magcore::cache::write_atomic(&file, &bytes) {
+    if let Err(e) = magcore::durable::write_atomic(&file, &bytes) {
         tracing::warn!(file = %file.display(), error = %e, "could not cache the generated traces");
     }
     Ok((

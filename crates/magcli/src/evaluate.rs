@@ -115,46 +115,10 @@ pub struct Coverage {
     pub uncovered_mae_m: Option<f64>,
 }
 
-/// Distance from each point of `query` to the nearest point of `train` (grid hash; exact).
-pub fn nearest_distances(train: &[[f64; 2]], query: &[[f64; 2]]) -> Vec<f64> {
-    use std::collections::HashMap;
-    let cell = COVERED_RADIUS_M;
-    let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<[f64; 2]>> = HashMap::new();
-    for &p in train {
-        grid.entry(key(p)).or_default().push(p);
-    }
-    query
-        .iter()
-        .map(|&q| {
-            let (cx, cy) = key(q);
-            // Search rings outwards until a hit, then one more ring bounds the exact answer.
-            let mut best = f64::INFINITY;
-            for r in 0..1000i64 {
-                for dx in -r..=r {
-                    for dy in -r..=r {
-                        if dx.abs() != r && dy.abs() != r {
-                            continue;
-                        }
-                        if let Some(v) = grid.get(&(cx + dx, cy + dy)) {
-                            for p in v {
-                                best = best.min((p[0] - q[0]).hypot(p[1] - q[1]));
-                            }
-                        }
-                    }
-                }
-                if best <= r as f64 * cell {
-                    break;
-                }
-            }
-            best
-        })
-        .collect()
-}
-
 /// Coverage figures of an evaluation against the training positions.
 pub fn coverage(train_positions: &[[f64; 2]], ev: &Evaluation) -> Coverage {
-    let d = nearest_distances(train_positions, &ev.truth);
+    let index = magcore::geometry::NearestIndex::new(train_positions);
+    let d: Vec<f64> = ev.truth.iter().map(|&q| index.distance(q)).collect();
     let err = euclidean_errors(&ev.pred, &ev.truth);
     let (mut cs, mut cn, mut us, mut un) = (0.0, 0usize, 0.0, 0usize);
     for (di, e) in d.iter().zip(&err) {
@@ -202,17 +166,4 @@ pub fn baselines(train: &SequenceSet, window: WindowConfig, ev: &Evaluation) -> 
         }
     };
     Ok(Baselines { mean_guess, knn })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn nearest_distance_is_exact() {
-        let train = [[0.0, 0.0], [10.0, 0.0], [50.0, 50.0]];
-        let q = [[1.0, 0.0], [7.0, 0.0], [40.0, 50.0], [0.0, 0.0]];
-        let d = nearest_distances(&train, &q);
-        assert_eq!(d, vec![1.0, 3.0, 10.0, 0.0]);
-    }
 }

@@ -48,9 +48,7 @@ pub fn write_record(
 
 /// Writes pretty JSON atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    magcore::cache::write_atomic(path, format!("{text}\n").as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
+    magcore::durable::write_json(path, value).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Appends a line to `dir/log.txt` (best effort: a log line never fails a run).

@@ -328,7 +328,7 @@ fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: &PdrConfig)
         for i in (0..t.len()).step_by(5) {
             pts.push((ti, t.pos_m[i], h[i], p.feats[i][0]));
             for j in (i + 5..t.len().min(i + 200)).step_by(5) {
-                let d = (t.pos_m[i][0] - t.pos_m[j][0]).hypot(t.pos_m[i][1] - t.pos_m[j][1]);
+                let d = magcore::geometry::distance(t.pos_m[i], t.pos_m[j]);
                 if let Some(b) = bin(d) {
                     within[b].0 += 0.5 * (p.feats[i][0] - p.feats[j][0]).powi(2);
                     within[b].1 += 1;
@@ -356,7 +356,7 @@ fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: &PdrConfig)
                     if m <= k || b.0 == a.0 {
                         continue;
                     }
-                    let d = (a.1[0] - b.1[0]).hypot(a.1[1] - b.1[1]);
+                    let d = magcore::geometry::distance(a.1, b.1);
                     let Some(bi) = bin(d) else { continue };
                     let dh = wrap_pi(a.2 - b.2).abs();
                     if d < 1.0 {

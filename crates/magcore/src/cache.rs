@@ -7,7 +7,6 @@
 //! f32 x 3, `gyro_rads` f32 x 3 (optional), `pos_m` f64 x 2, `z_m` f32 (optional), attitude
 //! f32 x 4 as (i, j, k, w) (optional). Written by hand because no binary serde format is
 //! among the project's dependencies and the arrays are plain floats; writes are atomic.
-use std::io::Write;
 use std::path::Path;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -271,34 +270,9 @@ fn check_optional_streams(t: &Trace) -> Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
-    }
-    Ok(())
-}
-
 /// Writes traces to a cache file atomically.
 pub fn write_traces(path: &Path, traces: &[Trace]) -> Result<()> {
-    write_atomic(path, &to_bytes(traces)?)
+    crate::durable::write_atomic(path, &to_bytes(traces)?)
 }
 
 /// Reads a cache file.

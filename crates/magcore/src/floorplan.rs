@@ -130,7 +130,7 @@ impl WalkableGrid {
 
     /// True when every point of the segment `a → b` (checked every half cell) is walkable.
     pub fn segment_walkable(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        let d = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let d = crate::geometry::distance(b, a);
         let n = ((d / (0.5 * self.cell_m)).ceil() as usize).max(1);
         (0..=n).all(|i| {
             let u = i as f64 / n as f64;

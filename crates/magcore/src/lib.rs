@@ -45,9 +45,11 @@
 #![warn(missing_docs)]
 
 pub mod cache;
+pub mod durable;
 pub mod error;
 pub mod features;
 pub mod floorplan;
+pub mod geometry;
 pub mod gravity;
 pub mod io;
 pub mod knn;
@@ -60,6 +62,7 @@ pub mod pipeline;
 pub mod resample;
 pub mod rotation;
 pub mod split;
+pub mod stats;
 pub mod synth;
 pub mod trace;
 pub mod window;

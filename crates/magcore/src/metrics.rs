@@ -12,49 +12,15 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::stats;
 
 /// Euclidean distance between each prediction and its truth (pairs beyond the shorter
 /// slice are ignored).
 pub fn euclidean_errors(pred: &[[f64; 2]], truth: &[[f64; 2]]) -> Vec<f64> {
     pred.iter()
         .zip(truth)
-        .map(|(p, t)| (p[0] - t[0]).hypot(p[1] - t[1]))
+        .map(|(p, t)| crate::geometry::distance(*p, *t))
         .collect()
-}
-
-/// numpy's `_lerp`: `a + (b − a)·t`, computed from `b` when `t >= 0.5` (bit-identical to numpy).
-fn lerp(a: f64, b: f64, t: f64) -> f64 {
-    let d = b - a;
-    if t >= 0.5 {
-        b - d * (1.0 - t)
-    } else {
-        a + d * t
-    }
-}
-
-/// The `q`-th percentile (`0 <= q <= 100`) with linear interpolation, as numpy's default
-/// `np.percentile(values, q)`. NaN for an empty slice, a NaN value, or `q` out of range.
-///
-/// ```
-/// use magcore::metrics::percentile;
-/// assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 25.0), 1.75);
-/// ```
-pub fn percentile(values: &[f64], q: f64) -> f64 {
-    if values.is_empty() || !(0.0..=100.0).contains(&q) || values.iter().any(|v| v.is_nan()) {
-        return f64::NAN;
-    }
-    let mut v = values.to_vec();
-    v.sort_unstable_by(f64::total_cmp);
-    percentile_sorted(&v, q)
-}
-
-/// [`percentile`] of already sorted, NaN-free, non-empty values.
-fn percentile_sorted(v: &[f64], q: f64) -> f64 {
-    let n = v.len();
-    let h = (n - 1) as f64 * (q / 100.0);
-    let lo = (h.floor() as usize).min(n - 1);
-    let hi = (lo + 1).min(n - 1);
-    lerp(v[lo], v[hi], h - lo as f64)
 }
 
 /// Summary of position errors, metres.
@@ -130,9 +96,9 @@ impl ErrorStats {
         Ok(ErrorStats {
             n: e.len(),
             mae_m,
-            median_m: percentile_sorted(&e, 50.0),
-            p90_m: percentile_sorted(&e, 90.0),
-            p95_m: percentile_sorted(&e, 95.0),
+            median_m: stats::percentile_sorted(&e, 50.0),
+            p90_m: stats::percentile_sorted(&e, 90.0),
+            p95_m: stats::percentile_sorted(&e, 95.0),
             max_m: e.last().copied().unwrap_or(0.0),
             mae_x_m,
             mae_y_m,
@@ -193,50 +159,6 @@ pub fn mean_position_guess(
 mod tests {
     use super::*;
     use proptest::prelude::*;
-
-    // Reference values: numpy's documented examples and, for the rest, this pure-Python
-    // transcription of numpy's default ('linear') percentile (numpy is not installed here):
-    //
-    //   def pct(a, q):
-    //       a = sorted(a); n = len(a); h = (n - 1) * (q / 100)
-    //       lo = min(int(h // 1), n - 1); hi = min(lo + 1, n - 1); t = h - lo
-    //       d = a[hi] - a[lo]
-    //       return a[hi] - d * (1 - t) if t >= 0.5 else a[lo] + d * t
-    //
-    // e.g. pct([10, 7, 4, 3, 2, 1], 50) == 3.5 (numpy docs), pct([1, 2, 3, 4], 25) == 1.75.
-    #[test]
-    fn percentile_matches_numpy_linear() {
-        let cases: &[(&[f64], f64, f64)] = &[
-            (&[10.0, 7.0, 4.0, 3.0, 2.0, 1.0], 50.0, 3.5),
-            (&[1.0, 2.0, 3.0, 4.0], 25.0, 1.75),
-            (&[1.0, 2.0, 3.0, 4.0], 0.0, 1.0),
-            (&[1.0, 2.0, 3.0, 4.0], 100.0, 4.0),
-            (&[15.0, 20.0, 35.0, 40.0, 50.0], 40.0, 29.0),
-            (&[15.0, 20.0, 35.0, 40.0, 50.0], 90.0, 46.0),
-            (
-                &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0],
-                90.0,
-                9.1,
-            ),
-            (
-                &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0],
-                95.0,
-                9.55,
-            ),
-            (&[3.0], 37.0, 3.0),
-            (&[0.5, 0.25], 75.0, 0.4375),
-        ];
-        for &(v, q, want) in cases {
-            let got = percentile(v, q);
-            assert!(
-                (got - want).abs() < 1e-12,
-                "pct({v:?}, {q}) = {got}, numpy {want}"
-            );
-        }
-        assert!(percentile(&[], 50.0).is_nan());
-        assert!(percentile(&[1.0], 101.0).is_nan());
-        assert!(percentile(&[1.0, f64::NAN], 50.0).is_nan());
-    }
 
     #[test]
     fn stats_report_per_axis_and_rmse() {

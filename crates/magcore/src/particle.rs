@@ -551,7 +551,7 @@ pub fn trajectory_metrics(
     let err: Vec<f64> = pred
         .iter()
         .zip(truth)
-        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .map(|(p, q)| crate::geometry::distance(*p, *q))
         .collect();
     let mut m = TrajectoryMetrics {
         samples: n,
@@ -917,10 +917,7 @@ impl EvalSummary {
         let all = |m: &TrajectoryMetrics| Some((m.mean_m, m.samples));
         let fix = |m: &TrajectoryMetrics| m.after_fix_mean_m.map(|a| (a, m.after_fix_samples));
         let cov = |m: &TrajectoryMetrics| m.covered_mean_m.map(|c| (c, m.covered_samples));
-        let median = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied()
-        };
+        let median = |v: Vec<f64>| Some(crate::stats::median(&v)).filter(|m| !m.is_nan());
         let samples: usize = locs.iter().map(|l| l.online.samples).sum();
         let covered: usize = locs.iter().map(|l| l.online.covered_samples).sum();
         EvalSummary {

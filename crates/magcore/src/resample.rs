@@ -230,10 +230,8 @@ pub fn median_step(t: &[f64]) -> Option<f64> {
     if t.len() < 2 {
         return None;
     }
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mid = d.len() / 2;
-    d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(d[mid])
+    let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    Some(crate::stats::median(&d)).filter(|m| !m.is_nan())
 }
 
 #[cfg(test)]

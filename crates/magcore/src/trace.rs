@@ -85,10 +85,7 @@ impl Trace {
 
     /// Length of the ground-truth path in the (x, y) plane, metres.
     pub fn distance_m(&self) -> f64 {
-        self.pos_m
-            .windows(2)
-            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-            .sum()
+        crate::geometry::path_length(&self.pos_m)
     }
 
     /// Checks that every per-sample vector has the trace's length and that values are finite.

@@ -4,7 +4,7 @@
 //! Writes are atomic per file (`*.tmp` then rename) and `meta.json` is written last as the
 //! commit marker: a directory without it (or with a stale one) never loads silently, since
 //! the checksum in `meta.json` must match `weights.bpk`.
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::module::Module;
 use burn::prelude::Device;
@@ -68,19 +68,9 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// Writes `bytes` to `path` atomically (`path.tmp`, then rename).
-pub(crate) fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|e| ModelError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
-}
-
-/// Serialises `value` as pretty JSON into `path` atomically.
+/// Serialises `value` as pretty JSON into `path`, atomically and durably.
 pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let json = serde_json::to_vec_pretty(value).map_err(|e| ModelError::parse(path, e))?;
-    atomic_write(path, &json)
+    Ok(magcore::durable::write_json(path, value)?)
 }
 
 /// Reads and parses a JSON file.
@@ -131,7 +121,7 @@ pub fn save(dir: &Path, config: &ArtifactConfig, weights: &[u8], seed: u64) -> R
     std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
     let meta_path = dir.join(META_FILE);
     remove_if_present(&meta_path)?;
-    atomic_write(&dir.join(WEIGHTS_FILE), weights)?;
+    magcore::durable::write_atomic(&dir.join(WEIGHTS_FILE), weights)?;
     write_json(&dir.join(CONFIG_FILE), config)?;
     let meta = Meta {
         format_version: FORMAT_VERSION,

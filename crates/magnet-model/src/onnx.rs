@@ -81,7 +81,7 @@ impl OnnxExport {
 
     /// Writes the model to `path` atomically (temporary file in the same folder, rename).
     pub fn write(&self, path: &Path) -> Result<()> {
-        Ok(magcore::cache::write_atomic(path, &self.bytes)?)
+        Ok(magcore::durable::write_atomic(path, &self.bytes)?)
     }
 }
 

@@ -393,26 +393,13 @@ fn checkpoint_write(run_dir: &Path, ck: &Checkpoint) -> Result<()> {
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(|e| ModelError::io(&tmp, e))?;
     }
-    std::fs::create_dir_all(&tmp).map_err(|e| ModelError::io(&tmp, e))?;
-    std::fs::write(tmp.join("model.bpk"), &ck.model)
-        .map_err(|e| ModelError::io(tmp.join("model.bpk"), e))?;
-    std::fs::write(tmp.join("optim.bpk"), &ck.optim)
-        .map_err(|e| ModelError::io(tmp.join("optim.bpk"), e))?;
+    magcore::durable::write_atomic(&tmp.join("model.bpk"), &ck.model)?;
+    magcore::durable::write_atomic(&tmp.join("optim.bpk"), &ck.optim)?;
     if let Some(best) = &ck.best {
-        std::fs::write(tmp.join("best.bpk"), best)
-            .map_err(|e| ModelError::io(tmp.join("best.bpk"), e))?;
+        magcore::durable::write_atomic(&tmp.join("best.bpk"), best)?;
     }
     write_json(&tmp.join("state.json"), &ck.state)?;
-    if dir.exists() {
-        if old.exists() {
-            std::fs::remove_dir_all(&old).map_err(|e| ModelError::io(&old, e))?;
-        }
-        std::fs::rename(&dir, &old).map_err(|e| ModelError::io(&dir, e))?;
-    }
-    std::fs::rename(&tmp, &dir).map_err(|e| ModelError::io(&dir, e))?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(|e| ModelError::io(&old, e))?;
-    }
+    magcore::durable::replace_dir(&tmp, &dir, &old)?;
     Ok(())
 }
 
@@ -490,7 +477,7 @@ fn euclid_sum(nz: &Normalizer, out: &[f32], truth: &[[f64; 2]]) -> f64 {
         .zip(truth)
         .map(|(o, t)| {
             let p = nz.target_to_pos([o[0], o[1]]);
-            (p[0] - t[0]).hypot(p[1] - t[1])
+            magcore::geometry::distance(p, *t)
         })
         .sum()
 }
@@ -1194,7 +1181,7 @@ mod tests {
         ];
         let guess = truth
             .iter()
-            .map(|t| (t[0] - mean[0]).hypot(t[1] - mean[1]))
+            .map(|t| magcore::geometry::distance(*t, mean))
             .sum::<f64>()
             / truth.len() as f64;
         let out = fit(
@@ -1213,7 +1200,7 @@ mod tests {
         let err = pred
             .iter()
             .zip(&truth)
-            .map(|(p, t)| (p[0] - t[0]).hypot(p[1] - t[1]))
+            .map(|(p, t)| magcore::geometry::distance(*p, *t))
             .sum::<f64>()
             / truth.len() as f64;
         assert!(

@@ -107,7 +107,7 @@ impl Calibration {
             inside_68: share(CHI2_2_68),
             inside_95: share(CHI2_2_95),
             mean_nll: est.iter().zip(truth).map(|(e, t)| e.nll(*t)).sum::<f64>() / n as f64,
-            median_sd_m: magcore::metrics::percentile(&sd, 50.0),
+            median_sd_m: magcore::stats::median(&sd),
         }
     }
 }

@@ -84,7 +84,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             let errs: Vec<f64> = ev
                 .truth
                 .iter()
-                .map(|t| (t[0] - nz.pos_mean[0]).hypot(t[1] - nz.pos_mean[1]))
+                .map(|t| magcore::geometry::distance(*t, nz.pos_mean))
                 .collect();
             Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
         }

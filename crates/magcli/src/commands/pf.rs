@@ -125,7 +125,7 @@ pub fn run(a: &PfArgs) -> Result<()> {
         json!({"label": loaded.label, "dataset": loaded.dataset, "fingerprint": loaded.fingerprint, "traces": ids.len(),
                "train": split.train.len(), "test": split.test.len()}),
     )?;
-    magcore::cache::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+    magcore::durable::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
 
     let started = Instant::now();
     let cnn = match &loc {
@@ -285,7 +285,7 @@ fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -
                 k += 1;
             }
             let p = t.pos_m[k];
-            sum += (e.pos[0] - p[0]).hypot(e.pos[1] - p[1]);
+            sum += magcore::geometry::distance(e.pos, p);
             n += 1;
             f.push((ts, e.pos, a.cnn_sigma_scale * e.sd_iso_m()));
         }
@@ -324,8 +324,8 @@ fn write_positions(
             .zip(&l.output.smoothed_m)
         {
             let (eo, es) = (
-                (o[0] - q[0]).hypot(o[1] - q[1]),
-                (m[0] - q[0]).hypot(m[1] - q[1]),
+                magcore::geometry::distance(*o, *q),
+                magcore::geometry::distance(*m, *q),
             );
             s.push_str(&format!(
                 "{},{ts:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{eo:.3},{es:.3}\n",
@@ -333,7 +333,7 @@ fn write_positions(
             ));
         }
     }
-    magcore::cache::write_atomic(path, s.as_bytes())
+    magcore::durable::write_atomic(path, s.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

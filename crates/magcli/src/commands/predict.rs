@@ -32,7 +32,7 @@ pub fn run(a: &PredictArgs) -> Result<()> {
             // The truth at the window's last sample, on the trace's uniform clock.
             let i = ((t * trace.rate_hz).round() as usize).min(trace.len().saturating_sub(1));
             let tr = trace.pos_m[i];
-            let e = (p[0] - tr[0]).hypot(p[1] - tr[1]);
+            let e = magcore::geometry::distance(p, tr);
             out.push_str(&format!(
                 "{id},{t:.3},{:.3},{:.3},{:.3},{:.3},{e:.3}\n",
                 p[0], p[1], tr[0], tr[1]
@@ -42,7 +42,7 @@ pub fn run(a: &PredictArgs) -> Result<()> {
     }
     match &a.out {
         Some(p) => {
-            magcore::cache::write_atomic(p, out.as_bytes())?;
+            magcore::durable::write_atomic(p, out.as_bytes())?;
             eprintln!("{n} positions -> {}", p.display());
         }
         None => print!("{out}"),

@@ -47,7 +47,7 @@ pub fn run(a: &PrepArgs) -> Result<()> {
     split.check(ids.len())?;
     std::fs::create_dir_all(&a.out)?;
     magcore::cache::write_traces(&a.out.join("traces.trc"), &loaded.traces)?;
-    magcore::cache::write_atomic(
+    magcore::durable::write_atomic(
         &a.out.join("split.json"),
         split.to_manifest(&ids).as_bytes(),
     )?;

@@ -384,7 +384,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
             s.push_str(&r.csv());
             s.push('\n');
         }
-        magcore::cache::write_atomic(&csv_path, s.as_bytes())
+        magcore::durable::write_atomic(&csv_path, s.as_bytes())
             .with_context(|| format!("writing {}", csv_path.display()))
     };
     // What is still to measure: model rows, and baseline rows (beside the first network).
@@ -555,7 +555,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                 }
             }
         }
-        magcore::cache::write_atomic(&axes_path, s.as_bytes())?;
+        magcore::durable::write_atomic(&axes_path, s.as_bytes())?;
     }
 
     // A sweep run in pieces keeps the figures of the earlier pieces.
@@ -583,7 +583,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     for scen in &present {
         plot_scenario(&rows, scen, &ctx.loaded.label, &a.out)?;
     }
-    magcore::cache::write_atomic(
+    magcore::durable::write_atomic(
         &a.out.join("summary.md"),
         summary(&rows, &thresholds).as_bytes(),
     )?;

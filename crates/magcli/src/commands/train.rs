@@ -93,7 +93,7 @@ pub fn train_on(
             ids.len()
         )));
     }
-    magcore::cache::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+    magcore::durable::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
     rundir::write_json(&dir.join(JOB_FILE), job)?;
     rundir::write_record(
         &dir,
@@ -240,7 +240,7 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
 pub fn write_errors(path: &Path, ev: &evaluate::Evaluation) -> Result<()> {
     let mut s = String::from("trace,end,x_true,y_true,x_pred,y_pred,error_m,sd_x_m,sd_y_m,rho\n");
     for (k, ((r, t), p)) in ev.refs.iter().zip(&ev.truth).zip(&ev.pred).enumerate() {
-        let e = (p[0] - t[0]).hypot(p[1] - t[1]);
+        let e = magcore::geometry::distance(*p, *t);
         let unc = ev
             .estimates
             .as_ref()
@@ -253,6 +253,6 @@ pub fn write_errors(path: &Path, ev: &evaluate::Evaluation) -> Result<()> {
             ev.set.trace_ids[r.trace], r.end, t[0], t[1], p[0], p[1], e
         ));
     }
-    magcore::cache::write_atomic(path, s.as_bytes())?;
+    magcore::durable::write_atomic(path, s.as_bytes())?;
     Ok(())
 }

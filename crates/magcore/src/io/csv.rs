@@ -62,14 +62,14 @@ fn bound(name: &str) -> (f64, &'static str) {
 }
 
 /// Median of the norms of `v` (0 when empty).
+/// Median vector norm (0 for no samples).
 fn median_norm(v: &[Vector3<f64>]) -> f64 {
-    let mut n: Vec<f64> = v.iter().map(|x| x.norm()).collect();
+    let n: Vec<f64> = v.iter().map(|x| x.norm()).collect();
     if n.is_empty() {
-        return 0.0;
+        0.0
+    } else {
+        crate::stats::median(&n)
     }
-    let k = n.len() / 2;
-    n.select_nth_unstable_by(k, f64::total_cmp);
-    n[k]
 }
 
 /// Parses one CSV trace from text; `path` names it in messages and metadata.

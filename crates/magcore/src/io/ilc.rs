@@ -339,10 +339,8 @@ pub fn raw_mag_rate_hz(raw: &RawTrace) -> Option<f64> {
 
 /// Length of the straight segments between consecutive waypoints (time order), metres.
 pub fn waypoint_path_m(raw: &RawTrace) -> f64 {
-    raw.waypoints
-        .windows(2)
-        .map(|w| (w[1].1[0] - w[0].1[0]).hypot(w[1].1[1] - w[0].1[1]))
-        .sum()
+    let xy: Vec<[f64; 2]> = raw.waypoints.iter().map(|w| w.1).collect();
+    crate::geometry::path_length(&xy)
 }
 
 /// (site, floor) folder names when `path` is `<site>/<floor>/path_data_files/<file>`.

@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use super::{DataSet, ReadOptions, ReadReport, TrialReport, count_gaps, read_bytes, walk_files};
 use crate::error::{Error, Result};
 use crate::resample::{grid, interp_scalar, interp_vec3, interp_xy, median_step, segments};
+use crate::stats;
 use crate::trace::{Trace, TraceMeta};
 
 /// A trial to leave out: (building, platform, N), compared case-insensitively.
@@ -506,14 +507,14 @@ pub fn infer_info(root: &Path, dir: &Path, overrides: &[TrialOverride]) -> Trial
     info
 }
 
-fn quantile(mut v: Vec<f64>, q: f64) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let k = ((v.len() - 1) as f64 * q).round() as usize;
-    let k = k.min(v.len() - 1);
-    v.select_nth_unstable_by(k, f64::total_cmp);
-    Some(v[k])
+/// [`stats::percentile`], 0 for no values (a stream too short to judge passes no check).
+fn percentile_or_zero(v: &[f64], q: f64) -> f64 {
+    let p = stats::percentile(v, q);
+    if p.is_nan() { 0.0 } else { p }
+}
+
+fn median_or_zero(v: &[f64]) -> f64 {
+    percentile_or_zero(v, 50.0)
 }
 
 fn norms(s: &RawStream) -> Vec<f64> {
@@ -544,7 +545,7 @@ fn accel_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'
     if let Some(f) = fixed {
         return Ok((f, "fixed"));
     }
-    match quantile(norms(s), 0.5).unwrap_or(0.0) {
+    match median_or_zero(&norms(s)) {
         m if (8.5..=11.0).contains(&m) => Ok((1.0, "m/s2")),
         m if (0.85..=1.15).contains(&m) => Ok((9.80665, "g")),
         m => Err(Error::data(
@@ -558,7 +559,7 @@ fn gyro_unit(s: &RawStream, fixed: Option<f64>) -> (f64, &'static str) {
     if let Some(f) = fixed {
         return (f, "fixed");
     }
-    if quantile(norms(s), 0.99).unwrap_or(0.0) <= 10.0 {
+    if percentile_or_zero(&norms(s), 99.0) <= 10.0 {
         (1.0, "rad/s")
     } else {
         (std::f64::consts::PI / 180.0, "deg/s")
@@ -569,7 +570,7 @@ fn mag_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'st
     if let Some(f) = fixed {
         return Ok((f, "fixed"));
     }
-    match quantile(norms(s), 0.5).unwrap_or(0.0) {
+    match median_or_zero(&norms(s)) {
         m if (15.0..=150.0).contains(&m) => Ok((1.0, "uT")),
         m if (0.15..=1.5).contains(&m) => Ok((100.0, "G")),
         m if (150.0..=1500.0).contains(&m) => Ok((0.1, "mG")),
@@ -649,9 +650,9 @@ fn build_trial(
     let speeds: Vec<f64> = raw_xy
         .windows(2)
         .zip(t_gt.windows(2))
-        .map(|(p, t)| (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1]) / (t[1] - t[0]))
+        .map(|(p, t)| crate::geometry::distance(p[1], p[0]) / (t[1] - t[0]))
         .collect();
-    let speed = quantile(speeds, 0.5).unwrap_or(0.0);
+    let speed = median_or_zero(&speeds);
     let (fp, pu) = match u.pos_to_m {
         Some(f) => (f, "fixed"),
         None if (30.0..=250.0).contains(&speed) => {
@@ -732,10 +733,7 @@ fn build_trial(
         live_loads: info.live_loads,
         trial: files.n.to_string(),
         duration_s: g1 - g0,
-        path_m: xy
-            .windows(2)
-            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-            .sum(),
+        path_m: crate::geometry::path_length(&xy),
         rates_hz,
         gaps: [&t_acc, &t_gyro, &t_mag, &t_gt]
             .iter()

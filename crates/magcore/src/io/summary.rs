@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use crate::stats;
 use crate::trace::{Trace, TraceMeta};
 
 /// Totals of a group of traces.
@@ -80,18 +81,6 @@ fn rate(t: &Trace) -> f64 {
 }
 
 /// Median (mean of the two middle values for an even count); NaN when empty.
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
 
 /// Summarises traces overall and per (building, floor).
 ///
@@ -133,7 +122,7 @@ pub fn summarize(traces: &[Trace]) -> Summary {
                 samples: ts.iter().map(|t| t.len()).sum(),
                 minutes: ts.iter().map(|t| minutes(t)).sum(),
                 distance_m: ts.iter().map(|t| metres(t)).sum(),
-                rate_hz: median(ts.iter().map(|t| rate(t)).collect()),
+                rate_hz: stats::median(&ts.iter().map(|t| rate(t)).collect::<Vec<_>>()),
             }
         })
         .collect();
@@ -142,7 +131,7 @@ pub fn summarize(traces: &[Trace]) -> Summary {
         samples: traces.iter().map(Trace::len).sum(),
         minutes: traces.iter().map(minutes).sum(),
         distance_m: traces.iter().map(metres).sum(),
-        rate_hz: median(traces.iter().map(rate).collect()),
+        rate_hz: stats::median(&traces.iter().map(rate).collect::<Vec<_>>()),
         groups,
     }
 }

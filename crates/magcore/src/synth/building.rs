@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SimRng;
 use crate::error::{Error, Result};
+use crate::geometry::distance;
 
 /// Parameters of the building generator.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -306,7 +307,7 @@ impl Building {
     pub fn network_length_m(&self) -> f64 {
         self.corridors
             .iter()
-            .map(|c| dist(self.nodes[c.a], self.nodes[c.b]))
+            .map(|c| distance(self.nodes[c.a], self.nodes[c.b]))
             .sum()
     }
 
@@ -343,7 +344,7 @@ impl Building {
     /// side `side` (+1 left of a->b, -1 right).
     fn beside(&self, c: &Corridor, u: f64, side: f64, off: f64) -> [f64; 2] {
         let (a, b) = (self.nodes[c.a], self.nodes[c.b]);
-        let l = dist(a, b).max(1e-9);
+        let l = distance(a, b).max(1e-9);
         let (tx, ty) = ((b[0] - a[0]) / l, (b[1] - a[1]) / l);
         [
             a[0] + u * (b[0] - a[0]) - side * ty * off,
@@ -368,7 +369,7 @@ impl Building {
                 if let Some(c) = near {
                     let (a, b) = (self.nodes[c.a], self.nodes[c.b]);
                     let (_, u) = segment_distance(p, a, b);
-                    let l = dist(a, b).max(1e-9);
+                    let l = distance(a, b).max(1e-9);
                     let cross = ((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])) / l;
                     let side = if cross >= 0.0 { 1.0 } else { -1.0 };
                     p = self.beside(c, u, side, 0.5 * c.width_m + off);
@@ -388,7 +389,7 @@ impl Building {
                     let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
                     let p = self.beside(c, uniform(rng, 0.25, 0.75), side, 0.5 * c.width_m + extra);
                     let inside = p[0] > 0.0 && p[0] < w && p[1] > 0.0 && p[1] < h;
-                    let apart = out.iter().all(|q| dist(*q, p) > 4.0);
+                    let apart = out.iter().all(|q| distance(*q, p) > 4.0);
                     if inside && apart && self.wall_distance(p) >= extra - 1e-9 {
                         out.push(p);
                         break;
@@ -420,7 +421,7 @@ impl Building {
                     None
                 };
                 let Some(n) = outer else { continue };
-                let l = dist(a, b);
+                let l = distance(a, b);
                 let k = (l / params.radiator_spacing_m).floor() as usize;
                 let o = 0.5 * c.width_m + 0.3;
                 for i in 0..k {
@@ -450,10 +451,6 @@ impl Building {
                 .collect();
         }
     }
-}
-
-pub(crate) fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
 /// True when all nodes with a live edge are connected.
@@ -532,7 +529,7 @@ mod tests {
             .nodes
             .iter()
             .zip(&b.nodes)
-            .map(|(p, q)| dist(*p, *q))
+            .map(|(p, q)| distance(*p, *q))
             .fold(0.0, f64::max);
         assert!(worst < 1e-9 && back.name == b.name && back.corridors[0].a == b.corridors[0].a);
     }

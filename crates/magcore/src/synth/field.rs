@@ -193,7 +193,7 @@ fn calibrate(
     let mut vals = Vec::new();
     for c in &building.corridors {
         let (a, b) = (building.nodes[c.a], building.nodes[c.b]);
-        let l = super::building::dist(a, b);
+        let l = crate::geometry::distance(a, b);
         let n = (l / 0.25).ceil().max(1.0) as usize;
         for i in 0..n {
             let u = (i as f64 + 0.5) / n as f64;

@@ -7,16 +7,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::SynthData;
+use crate::durable;
 use crate::error::{Error, Result};
-
-/// Writes `content` to `path` through a temporary file and a rename.
-fn write_atomic(path: &Path, content: &str) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, content).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
 
 /// Writes `data` under `out` in the MagPIE layout (trial N = walk index).
 pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
@@ -59,12 +51,15 @@ pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
                 p[0], p[1], z, q.i, q.j, q.k, q.w
             );
         }
-        write_atomic(&dir.join(format!("Output_accel{n}.txt")), &acc)?;
-        write_atomic(&dir.join(format!("Output_gyro{n}.txt")), &gyro)?;
-        write_atomic(&dir.join(format!("Output_mag{n}.txt")), &mag)?;
-        write_atomic(&dir.join(format!("Output_gt{n}.txt")), &gt)?;
+        durable::write_atomic(&dir.join(format!("Output_accel{n}.txt")), acc.as_bytes())?;
+        durable::write_atomic(&dir.join(format!("Output_gyro{n}.txt")), gyro.as_bytes())?;
+        durable::write_atomic(&dir.join(format!("Output_mag{n}.txt")), mag.as_bytes())?;
+        durable::write_atomic(&dir.join(format!("Output_gt{n}.txt")), gt.as_bytes())?;
     }
-    write_atomic(&out.join("building.json"), &data.building.to_json())?;
+    durable::write_atomic(
+        &out.join("building.json"),
+        data.building.to_json().as_bytes(),
+    )?;
     tracing::info!(dir = %dir.display(), trials = data.traces.len(), "wrote MagPIE layout");
     Ok(())
 }
