@@ -6,7 +6,7 @@
 //! use magcore::pipeline::Pipeline;
 //! use magcore::rotation::RotationSpec;
 //! use magcore::{Trace, TraceMeta};
-//! use nalgebra::Vector3;
+//! use nalgebra::{Rotation3, Vector3};
 //! let n = 300;
 //! let trace = Trace {
 //!     meta: TraceMeta { building: "sim".into(), trial: "1".into(), ..Default::default() },
@@ -28,11 +28,11 @@
 //! let set = pipe.sequences(&[prepared], &RotationSpec::None, 0).unwrap();
 //! assert_eq!(set.trace_ids, vec!["sim/1".to_string()]);
 //! ```
-use nalgebra::Vector3;
+use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::features::{FeatureMatrix, FeatureSet};
+use crate::features::{self, FeatureMatrix, FeatureSet};
 use crate::gravity::{GravityConfig, estimate_up};
 use crate::rotation::{RotationMode, RotationProcess, RotationSpec, rotate_gyro};
 use crate::trace::{Trace, TraceMeta};
@@ -136,56 +136,6 @@ pub fn trace_seed(seed: u64, i: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Writes `inv` features of `(R·m, R·g)` (or of `(m, g)` when `rot` is `None`) into `out`.
-fn inv_into(
-    mag: &[Vector3<f64>],
-    g: &[Vector3<f64>],
-    t_s: &[f64],
-    rot: Option<&RotationProcess>,
-    out: &mut [f32],
-) {
-    let n = mag.len();
-    let (mn, mg) = out.split_at_mut(n);
-    match rot {
-        None => {
-            for (((m, g), a), b) in mag.iter().zip(g).zip(mn.iter_mut()).zip(mg.iter_mut()) {
-                *a = m.norm() as f32;
-                *b = m.dot(g) as f32;
-            }
-        }
-        Some(p) => {
-            for ((((m, g), t), a), b) in mag
-                .iter()
-                .zip(g)
-                .zip(t_s)
-                .zip(mn.iter_mut())
-                .zip(mg.iter_mut())
-            {
-                let r = p.at(*t);
-                let (m, g) = (r * m, r * g);
-                *a = m.norm() as f32;
-                *b = m.dot(&g) as f32;
-            }
-        }
-    }
-}
-
-/// Writes `raw` features of `R·m` into `out` (channel-major).
-fn raw_into(mag: &[Vector3<f64>], t_s: &[f64], rot: Option<&RotationProcess>, out: &mut [f32]) {
-    let n = mag.len();
-    let (x, rest) = out.split_at_mut(n);
-    let (y, z) = rest.split_at_mut(n);
-    for (i, m) in mag.iter().enumerate() {
-        let m = match rot {
-            None => *m,
-            Some(p) => p.at(t_s[i]) * m,
-        };
-        x[i] = m.x as f32;
-        y[i] = m.y as f32;
-        z[i] = m.z as f32;
-    }
-}
-
 impl Pipeline {
     /// Validates `trace` and estimates its gravity once (only for `inv` features).
     pub fn prepare(&self, trace: &Trace) -> Result<Prepared> {
@@ -242,52 +192,52 @@ impl Pipeline {
                 seed,
             ))
         };
-        let c = self.features.channels();
-        out.channels = c;
-        out.n_samples = n;
-        out.data.clear();
-        out.data.resize(c * n, 0.0);
-        match self.features {
-            FeatureSet::Raw => raw_into(&p.mag_ut, &p.t_s, process.as_ref(), &mut out.data),
-            FeatureSet::Inv => {
-                if p.g_up.len() != n {
-                    return Err(Error::data(
-                        &p.id,
-                        format!(
-                            "{} gravity samples for {n} samples: prepare the trace with inv features",
-                            p.g_up.len()
-                        ),
-                    ));
-                }
-                match (self.rotation_mode, process.as_ref()) {
-                    (_, None) => inv_into(&p.mag_ut, &p.g_up, &p.t_s, None, &mut out.data),
-                    (RotationMode::MagAndGravity, Some(proc_)) => {
-                        inv_into(&p.mag_ut, &p.g_up, &p.t_s, Some(proc_), &mut out.data)
-                    }
-                    (RotationMode::RawAccel, Some(proc_)) => {
-                        let rots: Vec<_> = p.t_s.iter().map(|&t| proc_.at(t)).collect();
-                        let acc: Vec<_> = p.acc_ms2.iter().zip(&rots).map(|(a, r)| r * a).collect();
-                        let gyro = p.gyro_rads.as_ref().map(|g| {
-                            let mut v = Vec::with_capacity(n);
-                            rotate_gyro(g, &rots, p.rate_hz, &mut v);
-                            v
-                        });
-                        let g = crate::gravity::estimate_up_from(
-                            &self.gravity,
-                            &acc,
-                            gyro.as_deref(),
-                            p.rate_hz,
-                        )
-                        .map_err(|e| match e {
-                            Error::Data { message, .. } => Error::data(&p.id, message),
-                            other => other,
-                        })?;
-                        let mag: Vec<_> = p.mag_ut.iter().zip(&rots).map(|(m, r)| r * m).collect();
-                        inv_into(&mag, &g, &p.t_s, None, &mut out.data);
-                    }
-                }
+        let rotate = process.as_ref().map(|p_| move |i: usize| p_.at(p.t_s[i]));
+        let rotate = rotate
+            .as_ref()
+            .map(|f| f as &dyn Fn(usize) -> Rotation3<f64>);
+        let inv_needs_gravity = || {
+            Error::data(
+                &p.id,
+                format!(
+                    "{} gravity samples for {n} samples: prepare the trace with inv features",
+                    p.g_up.len()
+                ),
+            )
+        };
+        match (self.features, self.rotation_mode, process.as_ref()) {
+            (FeatureSet::Inv, _, _) if p.g_up.len() != n => return Err(inv_needs_gravity()),
+            (FeatureSet::Inv, RotationMode::RawAccel, Some(proc_)) => {
+                self.raw_accel_features_into(p, proc_, out)?
             }
+            (set, _, _) => features::compute_into(set, &p.mag_ut, &p.g_up, rotate, out)?,
         }
+        Ok(())
+    }
+
+    /// `inv` features under [`RotationMode::RawAccel`]: the rotation is applied to the raw
+    /// accelerometer (and gyroscope), gravity is estimated again from the rotated data.
+    fn raw_accel_features_into(
+        &self,
+        p: &Prepared,
+        process: &RotationProcess,
+        out: &mut FeatureMatrix,
+    ) -> Result<()> {
+        let n = p.len();
+        let rots: Vec<_> = p.t_s.iter().map(|&t| process.at(t)).collect();
+        let acc: Vec<_> = p.acc_ms2.iter().zip(&rots).map(|(a, r)| r * a).collect();
+        let gyro = p.gyro_rads.as_ref().map(|g| {
+            let mut v = Vec::with_capacity(n);
+            rotate_gyro(g, &rots, p.rate_hz, &mut v);
+            v
+        });
+        let g = crate::gravity::estimate_up_from(&self.gravity, &acc, gyro.as_deref(), p.rate_hz)
+            .map_err(|e| match e {
+            Error::Data { message, .. } => Error::data(&p.id, message),
+            other => other,
+        })?;
+        let mag: Vec<_> = p.mag_ut.iter().zip(&rots).map(|(m, r)| r * m).collect();
+        features::compute_into(FeatureSet::Inv, &mag, &g, None, out)?;
         Ok(())
     }
 
@@ -306,7 +256,7 @@ impl Pipeline {
             if d == 1 {
                 set.push(p.id.clone(), f, p.pos_m.clone())?;
             } else {
-                let (f, pos) = decimate(&f, &p.pos_m, d);
+                let (f, pos) = features::decimate(&f, &p.pos_m, d)?;
                 set.push(p.id.clone(), f, pos)?;
             }
         }
@@ -335,30 +285,6 @@ impl Pipeline {
         }
         Ok(self.decimate)
     }
-}
-
-/// Block means of `f` over `d` samples and the positions at each block's last sample
-/// (an incomplete last block is dropped).
-fn decimate(f: &FeatureMatrix, pos: &[[f64; 2]], d: usize) -> (FeatureMatrix, Vec<[f64; 2]>) {
-    let m = f.n_samples.min(pos.len()) / d;
-    let mut data = Vec::with_capacity(f.channels * m);
-    for c in 0..f.channels {
-        let ch = f.channel(c);
-        data.extend(
-            ch.chunks_exact(d)
-                .take(m)
-                .map(|b| (b.iter().map(|&v| f64::from(v)).sum::<f64>() / d as f64) as f32),
-        );
-    }
-    let pos = (0..m).map(|k| pos[k * d + d - 1]).collect();
-    (
-        FeatureMatrix {
-            channels: f.channels,
-            n_samples: m,
-            data,
-        },
-        pos,
-    )
 }
 
 #[cfg(test)]
@@ -407,6 +333,61 @@ mod tests {
             gyro_rads: Some(vec![Vector3::zeros(); n]),
             z_m: None,
             world_from_device: None,
+        }
+    }
+
+    /// Training (offline) and serving (streaming) compute the same features: one trace
+    /// through [`Pipeline::sequences`] and through [`features::StreamFeatures`], with the
+    /// causal gravity both paths share, decimated by 1 and by 5. The phone rests for the
+    /// first second, so the offline filter's start (steady state of the first samples' mean)
+    /// equals the stream's (steady state of the first sample).
+    #[test]
+    fn offline_and_streaming_features_agree() {
+        let mut t = trace(1500, 4);
+        let rest = t.acc_ms2[0];
+        for a in t.acc_ms2.iter_mut().take(60) {
+            *a = rest;
+        }
+        for (set, d) in [
+            (FeatureSet::Inv, 1),
+            (FeatureSet::Inv, 5),
+            (FeatureSet::Raw, 5),
+        ] {
+            let gravity = GravityConfig::Butterworth {
+                cutoff_hz: 0.5,
+                zero_phase: false,
+            };
+            let pipe = Pipeline {
+                features: set,
+                gravity,
+                decimate: d,
+                ..Pipeline::default()
+            };
+            let offline = pipe
+                .sequences(&[pipe.prepare(&t).unwrap()], &RotationSpec::None, 0)
+                .unwrap();
+            let f = &offline.features[0];
+            let mut stream = features::StreamFeatures::new(set, &gravity, 50.0, d).unwrap();
+            let mut out = [0f32; 3];
+            let mut k = 0;
+            for i in 0..t.len() {
+                let (m, a) = (t.mag_ut[i], t.acc_ms2[i]);
+                if stream
+                    .push(t.t_s[i], m.into(), a.into(), None, &mut out)
+                    .unwrap()
+                {
+                    for c in 0..set.channels() {
+                        let want = f.channel(c)[k];
+                        assert!(
+                            (out[c] - want).abs() <= 1e-6 * want.abs().max(1.0),
+                            "{set} d={d} sample {k} channel {c}: stream {} offline {want}",
+                            out[c]
+                        );
+                    }
+                    k += 1;
+                }
+            }
+            assert_eq!(k, f.n_samples, "{set} d={d}");
         }
     }
 

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use burn::prelude::*;
 use magcore::features::FeatureSet;
-use magcore::gravity::{CausalButterworth, GravityConfig, MadgwickImu};
+use magcore::features::StreamFeatures;
 use magcore::normalize::Normalizer;
 use magcore::pipeline::Pipeline;
 use magcore::rotation::RotationSpec;
@@ -363,32 +363,21 @@ impl Localizer {
     }
 }
 
-/// Causal up-vector estimator of a stream.
-#[derive(Debug, Clone)]
-enum StreamGravity {
-    None,
-    Butterworth(CausalButterworth),
-    Madgwick {
-        filter: MadgwickImu,
-        last_t: Option<f64>,
-    },
-}
-
 /// Streaming localisation: push one sample at a time, get a position every `every`
 /// samples once a full window is in.
 ///
-/// Gravity is the pipeline's causal variant: a zero-phase Butterworth becomes the causal
-/// Butterworth of the same cutoff; Madgwick is causal already. Its first seconds therefore
-/// differ slightly from the offline [`Localizer::locate`].
+/// Features come from [`magcore::features::StreamFeatures`], the streaming form of the
+/// pipeline's kernel: gravity is the pipeline's causal variant (a zero-phase Butterworth
+/// becomes the causal Butterworth of the same cutoff; Madgwick is causal already), so its
+/// first seconds differ slightly from the offline [`Localizer::locate`].
 #[derive(Debug, Clone)]
 pub struct StreamLocator {
     loc: Localizer,
-    gravity: StreamGravity,
+    features: StreamFeatures,
     every: usize,
     channels: Vec<VecDeque<f32>>,
     since_last: usize,
-    block: Vec<f64>,
-    block_n: usize,
+    sample: Vec<f32>,
     buf: Vec<f32>,
 }
 
@@ -399,28 +388,20 @@ impl StreamLocator {
             return Err(ModelError::config("every", "must be at least 1"));
         }
         let p = loc.pipeline();
-        let gravity = match (p.features, p.gravity) {
-            (FeatureSet::Raw, _) => StreamGravity::None,
-            (FeatureSet::Inv, GravityConfig::Butterworth { cutoff_hz, .. }) => {
-                StreamGravity::Butterworth(CausalButterworth::new(
-                    cutoff_hz,
-                    magcore::trace::DEFAULT_RATE_HZ,
-                )?)
-            }
-            (FeatureSet::Inv, GravityConfig::Madgwick { beta }) => StreamGravity::Madgwick {
-                filter: MadgwickImu::new(beta)?,
-                last_t: None,
-            },
-        };
+        let features = StreamFeatures::new(
+            p.features,
+            &p.gravity,
+            magcore::trace::DEFAULT_RATE_HZ,
+            p.decimate.max(1),
+        )?;
         let w = loc.window().len;
         Ok(StreamLocator {
             loc: loc.clone(),
-            gravity,
+            features,
             every,
             channels: vec![VecDeque::with_capacity(w + 1); loc.channels()],
             since_last: 0,
-            block: vec![0.0; loc.channels()],
-            block_n: 0,
+            sample: vec![0.0; loc.channels()],
             buf: Vec::with_capacity(w * loc.channels()),
         })
     }
@@ -435,51 +416,24 @@ impl StreamLocator {
         acc_ms2: [f64; 3],
         gyro_rads: Option<[f64; 3]>,
     ) -> Result<Option<(f64, [f64; 2])>> {
-        let up = match &mut self.gravity {
-            StreamGravity::None => None,
-            StreamGravity::Butterworth(f) => Some(f.update(acc_ms2.into())),
-            StreamGravity::Madgwick { filter, last_t } => {
-                let gyro = gyro_rads.ok_or_else(|| {
-                    ModelError::Input(
-                        "this model's pipeline uses Madgwick gravity: push gyroscope samples"
-                            .into(),
-                    )
-                })?;
-                let dt = last_t.map_or(1.0 / magcore::trace::DEFAULT_RATE_HZ, |l| {
-                    (t_s - l).max(0.0)
-                });
-                *last_t = Some(t_s);
-                Some(filter.update(acc_ms2.into(), gyro.into(), dt))
-            }
-        };
-        let values: Vec<f32> = match up {
-            None => mag_ut.iter().map(|&v| v as f32).collect(),
-            Some(up) => {
-                let norm =
-                    (mag_ut[0] * mag_ut[0] + mag_ut[1] * mag_ut[1] + mag_ut[2] * mag_ut[2]).sqrt();
-                let dot = mag_ut[0] * up[0] + mag_ut[1] * up[1] + mag_ut[2] * up[2];
-                vec![norm as f32, dot as f32]
-            }
-        };
-        let w = self.loc.window().len;
         self.since_last += 1;
-        // A decimating pipeline feeds block means (as `Pipeline::sequences` does).
-        let d = self.loc.pipeline().decimate.max(1);
-        for (b, v) in self.block.iter_mut().zip(&values) {
-            *b += f64::from(*v);
-        }
-        self.block_n += 1;
-        if self.block_n < d {
+        let complete = self
+            .features
+            .push(t_s, mag_ut, acc_ms2, gyro_rads, &mut self.sample)
+            .map_err(|e| match e {
+                magcore::Error::Data { message, .. } => ModelError::Input(message),
+                other => other.into(),
+            })?;
+        if !complete {
             return Ok(None);
         }
-        for (ch, b) in self.channels.iter_mut().zip(self.block.iter_mut()) {
+        let w = self.loc.window().len;
+        for (ch, v) in self.channels.iter_mut().zip(&self.sample) {
             if ch.len() == w {
                 ch.pop_front();
             }
-            ch.push_back((*b / d as f64) as f32);
-            *b = 0.0;
+            ch.push_back(*v);
         }
-        self.block_n = 0;
         if self.channels[0].len() < w || self.since_last < self.every {
             return Ok(None);
         }

@@ -100,6 +100,76 @@ pub fn estimate_up_from(
     }
 }
 
+/// The causal up-vector estimator of a stream, one sample at a time: the streaming form of a
+/// [`GravityConfig`]. A zero-phase Butterworth becomes the causal Butterworth of the same
+/// cutoff (its first seconds therefore differ from the offline estimate); Madgwick is causal
+/// already and needs the gyroscope.
+///
+/// ```
+/// use magcore::gravity::{GravityConfig, StreamGravity};
+/// let mut g = StreamGravity::new(&GravityConfig::default(), 50.0).unwrap();
+/// let up = g.push(0.0, [0.0, 0.0, 9.81].into(), None).unwrap();
+/// assert!((up.z - 1.0).abs() < 1e-9);
+/// ```
+#[derive(Debug, Clone)]
+pub enum StreamGravity {
+    /// Causal Butterworth low-pass of the accelerometer.
+    Butterworth(CausalButterworth),
+    /// Madgwick IMU filter and the time of its last sample.
+    Madgwick {
+        /// The filter.
+        filter: MadgwickImu,
+        /// Time of the previous sample, s.
+        last_t: Option<f64>,
+        /// Nominal sample rate for the first step, Hz.
+        rate_hz: f64,
+    },
+}
+
+impl StreamGravity {
+    /// The causal estimator of `cfg` for samples at `rate_hz`.
+    pub fn new(cfg: &GravityConfig, rate_hz: f64) -> Result<Self> {
+        Ok(match *cfg {
+            GravityConfig::Butterworth { cutoff_hz, .. } => {
+                StreamGravity::Butterworth(CausalButterworth::new(cutoff_hz, rate_hz)?)
+            }
+            GravityConfig::Madgwick { beta } => StreamGravity::Madgwick {
+                filter: MadgwickImu::new(beta)?,
+                last_t: None,
+                rate_hz,
+            },
+        })
+    }
+
+    /// Feeds one sample (time s, accelerometer m/s², gyroscope rad/s for Madgwick); returns
+    /// the unit up-vector in the sensor frame.
+    pub fn push(
+        &mut self,
+        t_s: f64,
+        acc_ms2: Vector3<f64>,
+        gyro_rads: Option<Vector3<f64>>,
+    ) -> Result<Vector3<f64>> {
+        match self {
+            StreamGravity::Butterworth(f) => Ok(f.update(acc_ms2)),
+            StreamGravity::Madgwick {
+                filter,
+                last_t,
+                rate_hz,
+            } => {
+                let gyro = gyro_rads.ok_or_else(|| {
+                    Error::data(
+                        "",
+                        "this pipeline uses Madgwick gravity: push gyroscope samples",
+                    )
+                })?;
+                let dt = last_t.map_or(1.0 / *rate_hz, |l| (t_s - l).max(0.0));
+                *last_t = Some(t_s);
+                Ok(filter.update(acc_ms2, gyro, dt))
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
