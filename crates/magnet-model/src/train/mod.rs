@@ -1,0 +1,428 @@
+//! Training: an explicit loop (Adam, MAE or MSE on normalised (x, y), per-epoch LR
+//! schedule, early stopping on validation error in metres), deterministic by seed and
+//! resumable from a checkpoint written after every epoch (and on interruption).
+//!
+//! Per epoch: windows shuffled by `Pcg64Mcg` seeded from (seed, epoch); batches are
+//! filled into one reusable buffer by [`SequenceSet::fill_inputs`]. Features are computed
+//! once, unless `rotation_redraw` draws a new training rotation every epoch.
+//!
+//! Three parts: [`config`] (settings and reports), `checkpoint` (the resumable state) and
+//! `fit` (the loop, [`fit()`]).
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use magcore::pipeline::{Pipeline, Prepared};
+use magcore::rotation::RotationSpec;
+use magcore::split::Split;
+use magcore::window::SequenceSet;
+
+use crate::error::{ModelError, Result};
+
+mod checkpoint;
+pub mod config;
+mod fit;
+
+pub use checkpoint::CHECKPOINT_DIR;
+pub use config::{EpochReport, Loss, Schedule, TrainConfig, TrainOutcome, ValidTrainConfig};
+pub use fit::fit;
+
+/// Trains on the traces `split.train` of `data`, validates on `split.val`, and writes the
+/// run directory `run_dir` (artifact, `metrics.jsonl`, `train.json`, `checkpoint/`).
+///
+/// Features follow `pipeline`; the training rotation applies to the training traces only.
+/// The normaliser is fitted on the (rotated) training traces. `on_epoch` is called after
+/// every epoch; setting `stop` ends training after the current batch, with a checkpoint.
+pub fn train(
+    cfg: &TrainConfig,
+    pipeline: &Pipeline,
+    data: &[Prepared],
+    split: &Split,
+    run_dir: &Path,
+    on_epoch: &mut dyn FnMut(&EpochReport),
+    stop: &AtomicBool,
+) -> Result<TrainOutcome> {
+    let p = cfg.check()?;
+    let pick = |idx: &[usize], what: &str| -> Result<Vec<Prepared>> {
+        idx.iter()
+            .map(|&i| {
+                data.get(i).cloned().ok_or_else(|| {
+                    ModelError::Input(format!(
+                        "split.{what} names trace {i}, but there are {} traces",
+                        data.len()
+                    ))
+                })
+            })
+            .collect()
+    };
+    let train_prep = pick(&split.train, "train")?;
+    let val_prep = pick(&split.val, "val")?;
+    let train_set = pipeline.sequences(&train_prep, &p.train_rotation, p.seed)?;
+    let val_set = pipeline.sequences(&val_prep, &RotationSpec::None, p.seed)?;
+    let mut redraw = |epoch: usize| -> Result<SequenceSet> {
+        Ok(pipeline.sequences(
+            &train_prep,
+            &p.train_rotation,
+            epoch_seed(p.seed, epoch as u64),
+        )?)
+    };
+    let redraw: Option<&mut dyn FnMut(usize) -> Result<SequenceSet>> =
+        if p.rotation_redraw && p.train_rotation != RotationSpec::None {
+            Some(&mut redraw)
+        } else {
+            None
+        };
+    fit(
+        &p, pipeline, train_set, val_set, redraw, run_dir, on_epoch, stop,
+    )
+}
+
+/// Seed of epoch `epoch`'s shuffle (and redrawn rotation), from the run seed.
+fn epoch_seed(seed: u64, epoch: u64) -> u64 {
+    seed ^ (epoch.wrapping_add(1)).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::artifact::read_json;
+    use crate::network::Arch;
+    use crate::testutil::{params_of, tiny_config, toy_set};
+    use crate::{Localizer, artifact};
+
+    fn run(cfg: &TrainConfig, dir: &Path, stop: &AtomicBool) -> TrainOutcome {
+        let p = cfg.check().unwrap();
+        let mut reports = Vec::new();
+        let out = fit(
+            &p,
+            &Pipeline::default(),
+            toy_set(12, 40, 1),
+            toy_set(4, 40, 2),
+            None,
+            dir,
+            &mut |r: &EpochReport| reports.push(r.clone()),
+            stop,
+        )
+        .unwrap();
+        assert_eq!(
+            reports.len(),
+            out.epochs_done - reports.first().map_or(out.epochs_done, |r| r.epoch - 1)
+        );
+        out
+    }
+
+    fn tiny() -> TrainConfig {
+        let mut cfg = tiny_config();
+        cfg.max_train_windows = Some(64);
+        cfg
+    }
+
+    #[test]
+    fn same_seed_gives_identical_weights() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let no = AtomicBool::new(false);
+        run(&tiny(), a.path(), &no);
+        run(&tiny(), b.path(), &no);
+        let (la, lb) = (
+            Localizer::load(a.path()).unwrap(),
+            Localizer::load(b.path()).unwrap(),
+        );
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
+        let set = toy_set(3, 40, 9);
+        let refs = set.windows(la.window(), None);
+        assert_eq!(
+            la.predict_set(&set, &refs).unwrap(),
+            lb.predict_set(&set, &refs).unwrap()
+        );
+        let mut other = tiny();
+        other.seed += 1;
+        let c = tempfile::tempdir().unwrap();
+        run(&other, c.path(), &no);
+        assert_ne!(
+            params_of(la.network()),
+            params_of(Localizer::load(c.path()).unwrap().network())
+        );
+    }
+
+    #[test]
+    fn interrupted_then_resumed_equals_uninterrupted() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let mut cfg = tiny();
+        cfg.patience = 0;
+        let straight = run(&cfg, a.path(), &AtomicBool::new(false));
+        assert_eq!(straight.epochs_done, 2);
+        // Stop after the first batch: checkpoint, no model yet.
+        let cut = run(&cfg, b.path(), &AtomicBool::new(true));
+        assert!(cut.interrupted && cut.epochs_done == 0);
+        assert!(b.path().join(CHECKPOINT_DIR).join("state.json").exists());
+        assert!(Localizer::load(b.path()).is_err());
+        cfg.resume = true;
+        let resumed = run(&cfg, b.path(), &AtomicBool::new(false));
+        assert!(!resumed.interrupted && resumed.epochs_done == 2);
+        let (la, lb) = (
+            Localizer::load(a.path()).unwrap(),
+            Localizer::load(b.path()).unwrap(),
+        );
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
+        let lines = |d: &Path| {
+            std::fs::read_to_string(d.join("metrics.jsonl"))
+                .unwrap()
+                .lines()
+                .count()
+        };
+        assert_eq!(lines(a.path()), 2);
+        assert_eq!(lines(b.path()), 2);
+    }
+
+    #[test]
+    fn resume_with_a_different_config_is_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let mut cfg = tiny();
+        cfg.epochs = 1;
+        run(&cfg, d.path(), &AtomicBool::new(false));
+        cfg.resume = true;
+        cfg.lr *= 2.0;
+        let p = cfg.check().unwrap();
+        let err = fit(
+            &p,
+            &Pipeline::default(),
+            toy_set(12, 40, 1),
+            toy_set(4, 40, 2),
+            None,
+            d.path(),
+            &mut |_: &EpochReport| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap_err();
+        assert!(
+            err.to_string().contains("different training configuration"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn metrics_and_run_dir_are_written() {
+        let d = tempfile::tempdir().unwrap();
+        run(&tiny(), d.path(), &AtomicBool::new(false));
+        let line = std::fs::read_to_string(d.path().join("metrics.jsonl")).unwrap();
+        let r: EpochReport = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+        assert_eq!((r.epoch, r.epochs), (1, 2));
+        assert!(r.val_mae_m.unwrap().is_finite() && r.train_loss.is_finite());
+        let a = artifact::load(d.path()).unwrap();
+        assert_eq!(a.meta.seed, 11);
+        let t: TrainConfig = read_json(&d.path().join("train.json")).unwrap();
+        assert_eq!(t, tiny());
+    }
+
+    #[test]
+    fn config_rejects_unknown_fields_and_names_bad_ones() {
+        let e = serde_json::from_str::<TrainConfig>(r#"{"arch": "s", "epoch": 3}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `epoch`"), "{e}");
+        let c: TrainConfig =
+            serde_json::from_str(r#"{"arch": "xl", "schedule": {"kind": "cosine", "min_lr": 1e-5}, "train_rotation": "random:5:1"}"#)
+                .unwrap();
+        assert_eq!(c.schedule, Schedule::Cosine { min_lr: 1e-5 });
+        assert_eq!(c.epochs, 100);
+        for (edit, key) in [
+            (
+                &(|c: &mut TrainConfig| c.batch_size = 0) as &dyn Fn(&mut TrainConfig),
+                "batch_size",
+            ),
+            (&|c| c.epochs = 0, "epochs"),
+            (&|c| c.lr = -1.0, "lr"),
+            (&|c| c.weight_decay = f64::NAN, "weight_decay"),
+            (
+                &|c| {
+                    c.schedule = Schedule::Step {
+                        every: 0,
+                        gamma: 0.5,
+                    }
+                },
+                "schedule.every",
+            ),
+            (&|c| c.max_train_windows = Some(0), "max_train_windows"),
+            (&|c| c.window.len = 0, "window.len"),
+        ] {
+            let mut c = TrainConfig::new(Arch::S);
+            edit(&mut c);
+            let e = c.check().unwrap_err().to_string();
+            assert!(e.contains(key), "{key}: {e}");
+        }
+        let mut c = TrainConfig::new(Arch::Lstm);
+        c.layers = Some(vec![]);
+        assert!(c.check().unwrap_err().to_string().contains("layers"));
+    }
+
+    #[test]
+    fn schedules_start_at_base_rate() {
+        let cos = Schedule::Cosine { min_lr: 0.0 };
+        assert_eq!(cos.lr(1.0, 0, 10), 1.0);
+        assert!((cos.lr(1.0, 5, 10) - 0.5).abs() < 1e-12);
+        assert_eq!(
+            Schedule::Step {
+                every: 2,
+                gamma: 0.5
+            }
+            .lr(1.0, 5, 10),
+            0.25
+        );
+    }
+
+    #[test]
+    fn mse_and_lstm_train_without_error() {
+        let d = tempfile::tempdir().unwrap();
+        let mut cfg = tiny();
+        cfg.loss = Loss::Mse;
+        cfg.epochs = 1;
+        run(&cfg, d.path(), &AtomicBool::new(false));
+        let mut cfg = tiny();
+        cfg.arch = Arch::Lstm;
+        cfg.layers = None;
+        cfg.epochs = 1;
+        cfg.max_train_windows = Some(16);
+        let d = tempfile::tempdir().unwrap();
+        run(&cfg, d.path(), &AtomicBool::new(false));
+        assert!(Localizer::load(d.path()).is_ok());
+    }
+
+    fn traces(n: usize, len: usize) -> Vec<magcore::Trace> {
+        (0..n)
+            .map(|k| {
+                let x0 = 2.0 * k as f64;
+                magcore::Trace {
+                    meta: magcore::TraceMeta {
+                        building: "toy".into(),
+                        trial: format!("{k}"),
+                        ..Default::default()
+                    },
+                    rate_hz: 50.0,
+                    t_s: (0..len).map(|i| i as f64 / 50.0).collect(),
+                    mag_ut: (0..len)
+                        .map(|i| [20.0 + x0, 5.0 * (i as f64 * 0.05).sin(), -45.0].into())
+                        .collect(),
+                    acc_ms2: (0..len)
+                        .map(|i| [0.3 * (i as f64 * 0.3).sin(), 0.0, 9.81].into())
+                        .collect(),
+                    gyro_rads: None,
+                    pos_m: (0..len).map(|i| [x0, i as f64 * 0.02]).collect(),
+                    z_m: None,
+                    world_from_device: None,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn train_from_traces_writes_a_loadable_run() {
+        let pipe = Pipeline::default();
+        let prepared: Vec<Prepared> = traces(6, 80)
+            .iter()
+            .map(|t| pipe.prepare(t).unwrap())
+            .collect();
+        let split = Split {
+            train: vec![0, 1, 2, 3],
+            val: vec![4],
+            test: vec![5],
+        };
+        for (redraw, rot) in [(false, "none"), (true, "random:20:1")] {
+            let d = tempfile::tempdir().unwrap();
+            let mut cfg = tiny();
+            cfg.train_rotation = rot.parse().unwrap();
+            cfg.rotation_redraw = redraw;
+            let mut n = 0;
+            let out = train(
+                &cfg,
+                &pipe,
+                &prepared,
+                &split,
+                d.path(),
+                &mut |_| n += 1,
+                &AtomicBool::new(false),
+            )
+            .unwrap();
+            assert_eq!((n, out.epochs_done), (2, 2));
+            let loc = Localizer::load(d.path()).unwrap();
+            assert_eq!(loc.pipeline(), &pipe);
+            assert_eq!(
+                loc.locate(&traces(6, 80)[5], 8).unwrap().len(),
+                (80 - 16) / 8 + 1
+            );
+        }
+        let bad = Split {
+            train: vec![0],
+            val: vec![9],
+            test: vec![],
+        };
+        let d = tempfile::tempdir().unwrap();
+        let e = train(
+            &tiny(),
+            &pipe,
+            &prepared,
+            &bad,
+            d.path(),
+            &mut |_| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("split.val names trace 9"), "{e}");
+    }
+
+    /// Validation error well below the mean-position guess on toy data where the features
+    /// encode the position.
+    #[test]
+    fn magnet_learns_toy_positions() {
+        let d = tempfile::tempdir().unwrap();
+        let mut cfg = tiny();
+        cfg.max_train_windows = None;
+        cfg.epochs = 25;
+        cfg.lr = 1e-2;
+        cfg.patience = 0;
+        let p = cfg.check().unwrap();
+        let (train, val) = (toy_set(40, 40, 3), toy_set(10, 40, 4));
+        let refs = val.windows(cfg.window, None);
+        let truth = val.targets(&refs);
+        let all = train.targets(&train.windows(cfg.window, None));
+        let mean = [
+            all.iter().map(|p| p[0]).sum::<f64>() / all.len() as f64,
+            all.iter().map(|p| p[1]).sum::<f64>() / all.len() as f64,
+        ];
+        let guess = truth
+            .iter()
+            .map(|t| magcore::geometry::distance(*t, mean))
+            .sum::<f64>()
+            / truth.len() as f64;
+        let out = fit(
+            &p,
+            &Pipeline::default(),
+            train,
+            val.clone(),
+            None,
+            d.path(),
+            &mut |_: &EpochReport| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap();
+        let loc = Localizer::load(d.path()).unwrap();
+        let pred = loc.predict_set(&val, &refs).unwrap();
+        let err = pred
+            .iter()
+            .zip(&truth)
+            .map(|(p, t)| magcore::geometry::distance(*p, *t))
+            .sum::<f64>()
+            / truth.len() as f64;
+        assert!(
+            (err - out.best_mae_m.unwrap()).abs() < 1e-3,
+            "{err} vs {:?}",
+            out.best_mae_m
+        );
+        assert!(
+            err < 0.3 * guess,
+            "val error {err:.2} m vs mean-position guess {guess:.2} m"
+        );
+    }
+}
