@@ -165,6 +165,120 @@ pub struct UncertaintyHead {
     pub constant: [f64; 3],
 }
 
+/// Per-column mean and standard deviation (floored at 1e-6) of `emb` (`[n, hidden]`).
+fn column_stats(emb: &[f32], hidden: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = emb.len() / hidden;
+    let nf = n as f64;
+    let mut feat_mean = vec![0.0; hidden];
+    let mut feat_std = vec![0.0; hidden];
+    for row in emb.chunks_exact(hidden) {
+        for (m, &v) in feat_mean.iter_mut().zip(row) {
+            *m += f64::from(v) / nf;
+        }
+    }
+    for row in emb.chunks_exact(hidden) {
+        for ((s, &v), m) in feat_std.iter_mut().zip(row).zip(&feat_mean) {
+            *s += (f64::from(v) - m).powi(2) / nf;
+        }
+    }
+    feat_std.iter_mut().for_each(|s| *s = s.sqrt().max(1e-6));
+    (feat_mean, feat_std)
+}
+
+/// Fits the linear head (weights `[3][hidden]` row-major, bias) by Adam on the Gaussian
+/// negative log-likelihood of the residuals, starting from the constant covariance.
+fn train_head(
+    emb: &[f32],
+    hidden: usize,
+    residual_m: &[[f64; 2]],
+    (feat_mean, feat_std): (&[f64], &[f64]),
+    constant: [f64; 3],
+    scale_m: f64,
+    cfg: HeadFitConfig,
+) -> Result<(Vec<f64>, [f64; 3])> {
+    let n = residual_m.len();
+    let device = Device::flex().autodiff();
+    let xs: Vec<f32> = emb
+        .chunks_exact(hidden)
+        .flat_map(|row| {
+            row.iter()
+                .zip(feat_mean.iter().zip(feat_std))
+                .map(|(&v, (m, s))| ((f64::from(v) - m) / s) as f32)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let x = Tensor::<2>::from_data(TensorData::new(xs, [n, hidden]), &device);
+    let col = |k: usize| -> Tensor<2> {
+        let v: Vec<f32> = residual_m.iter().map(|r| (r[k] / scale_m) as f32).collect();
+        Tensor::<2>::from_data(TensorData::new(v, [n, 1]), &device)
+    };
+    let (rx, ry) = (col(0), col(1));
+    let mut head: Linear = LinearConfig::new(hidden, 3).init(&device);
+    head.weight = Param::from_data(
+        TensorData::new(vec![0f32; hidden * 3], [hidden, 3]),
+        &device,
+    );
+    let b0 = [
+        (constant[0] / scale_m).ln() as f32,
+        (constant[1] / scale_m).ln() as f32,
+        rho_inverse(constant[2]) as f32,
+    ];
+    head.bias = Some(Param::from_data(TensorData::new(b0.to_vec(), [3]), &device));
+    let mut optim: ModuleOptimizer = AdamConfig::new().init();
+    for _ in 0..cfg.steps {
+        let o = head.forward(x.clone()); // [n, 3]
+        let a = o.clone().slice([0..n, 0..1]);
+        let b = o.clone().slice([0..n, 1..2]);
+        let rho = o.slice([0..n, 2..3]).tanh().mul_scalar(RHO_MAX as f32);
+        let ex = rx.clone() * a.clone().neg().exp();
+        let ey = ry.clone() * b.clone().neg().exp();
+        let one_m = rho.clone().powi_scalar(2).neg().add_scalar(1.0);
+        let quad = (ex.clone().powi_scalar(2) + ey.clone().powi_scalar(2)
+            - (rho * ex * ey).mul_scalar(2.0))
+            / one_m.clone();
+        let nll = a + b + one_m.log().mul_scalar(0.5) + quad.mul_scalar(0.5);
+        let penalty = head
+            .weight
+            .val()
+            .powi_scalar(2)
+            .sum()
+            .mul_scalar(cfg.l2 as f32);
+        let loss = nll.mean() + penalty;
+        let grads = GradientsParams::from_grads(loss.backward(), &head);
+        head = optim.step(cfg.lr, head, grads);
+    }
+    let head = head.valid();
+    let w = head
+        .weight
+        .val()
+        .into_data()
+        .try_into_vec::<f32>()
+        .map_err(|e| ModelError::Input(format!("uncertainty head weights: {e:?}")))?;
+    // burn's Linear stores [in, out]; keep [out][in] rows.
+    let mut weight = vec![0.0; 3 * hidden];
+    for i in 0..hidden {
+        for k in 0..3 {
+            weight[k * hidden + i] = f64::from(w[i * 3 + k]);
+        }
+    }
+    let bias_v = match &head.bias {
+        Some(b) => b
+            .val()
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| ModelError::Input(format!("uncertainty head bias: {e:?}")))?,
+        None => vec![0.0; 3],
+    };
+    Ok((
+        weight,
+        [
+            f64::from(bias_v[0]),
+            f64::from(bias_v[1]),
+            f64::from(bias_v[2]),
+        ],
+    ))
+}
+
 impl UncertaintyHead {
     /// Fits the head on hidden activations `emb` (`[n, hidden]` row-major) and the
     /// residuals `truth − prediction` (m) of the same windows. Deterministic.
@@ -193,95 +307,18 @@ impl UncertaintyHead {
                 "uncertainty head: non-finite residual or activation".into(),
             ));
         }
-        let nf = n as f64;
-        let mut feat_mean = vec![0.0; hidden];
-        let mut feat_std = vec![0.0; hidden];
-        for row in emb.chunks_exact(hidden) {
-            for (m, &v) in feat_mean.iter_mut().zip(row) {
-                *m += f64::from(v) / nf;
-            }
-        }
-        for row in emb.chunks_exact(hidden) {
-            for ((s, &v), m) in feat_std.iter_mut().zip(row).zip(&feat_mean) {
-                *s += (f64::from(v) - m).powi(2) / nf;
-            }
-        }
-        feat_std.iter_mut().for_each(|s| *s = s.sqrt().max(1e-6));
+        let (feat_mean, feat_std) = column_stats(emb, hidden);
         let constant = constant_cov(residual_m);
         let scale_m = (constant[0] * constant[1]).sqrt().max(1e-6);
-
-        let device = Device::flex().autodiff();
-        let xs: Vec<f32> = emb
-            .chunks_exact(hidden)
-            .flat_map(|row| {
-                row.iter()
-                    .zip(feat_mean.iter().zip(&feat_std))
-                    .map(|(&v, (m, s))| ((f64::from(v) - m) / s) as f32)
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        let x = Tensor::<2>::from_data(TensorData::new(xs, [n, hidden]), &device);
-        let col = |k: usize| -> Tensor<2> {
-            let v: Vec<f32> = residual_m.iter().map(|r| (r[k] / scale_m) as f32).collect();
-            Tensor::<2>::from_data(TensorData::new(v, [n, 1]), &device)
-        };
-        let (rx, ry) = (col(0), col(1));
-        let mut head: Linear = LinearConfig::new(hidden, 3).init(&device);
-        head.weight = Param::from_data(
-            TensorData::new(vec![0f32; hidden * 3], [hidden, 3]),
-            &device,
-        );
-        let b0 = [
-            (constant[0] / scale_m).ln() as f32,
-            (constant[1] / scale_m).ln() as f32,
-            rho_inverse(constant[2]) as f32,
-        ];
-        head.bias = Some(Param::from_data(TensorData::new(b0.to_vec(), [3]), &device));
-        let mut optim: ModuleOptimizer = AdamConfig::new().init();
-        for _ in 0..cfg.steps {
-            let o = head.forward(x.clone()); // [n, 3]
-            let a = o.clone().slice([0..n, 0..1]);
-            let b = o.clone().slice([0..n, 1..2]);
-            let rho = o.slice([0..n, 2..3]).tanh().mul_scalar(RHO_MAX as f32);
-            let ex = rx.clone() * a.clone().neg().exp();
-            let ey = ry.clone() * b.clone().neg().exp();
-            let one_m = rho.clone().powi_scalar(2).neg().add_scalar(1.0);
-            let quad = (ex.clone().powi_scalar(2) + ey.clone().powi_scalar(2)
-                - (rho * ex * ey).mul_scalar(2.0))
-                / one_m.clone();
-            let nll = a + b + one_m.log().mul_scalar(0.5) + quad.mul_scalar(0.5);
-            let penalty = head
-                .weight
-                .val()
-                .powi_scalar(2)
-                .sum()
-                .mul_scalar(cfg.l2 as f32);
-            let loss = nll.mean() + penalty;
-            let grads = GradientsParams::from_grads(loss.backward(), &head);
-            head = optim.step(cfg.lr, head, grads);
-        }
-        let head = head.valid();
-        let w = head
-            .weight
-            .val()
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| ModelError::Input(format!("uncertainty head weights: {e:?}")))?;
-        // burn's Linear stores [in, out]; keep [out][in] rows.
-        let mut weight = vec![0.0; 3 * hidden];
-        for i in 0..hidden {
-            for k in 0..3 {
-                weight[k * hidden + i] = f64::from(w[i * 3 + k]);
-            }
-        }
-        let bias_v = match &head.bias {
-            Some(b) => b
-                .val()
-                .into_data()
-                .try_into_vec::<f32>()
-                .map_err(|e| ModelError::Input(format!("uncertainty head bias: {e:?}")))?,
-            None => vec![0.0; 3],
-        };
+        let (weight, bias) = train_head(
+            emb,
+            hidden,
+            residual_m,
+            (&feat_mean, &feat_std),
+            constant,
+            scale_m,
+            cfg,
+        )?;
         let out = UncertaintyHead {
             format_version: HEAD_FORMAT_VERSION,
             sha256_weights: sha256_weights.to_string(),
@@ -289,11 +326,7 @@ impl UncertaintyHead {
             feat_mean,
             feat_std,
             weight,
-            bias: [
-                f64::from(bias_v[0]),
-                f64::from(bias_v[1]),
-                f64::from(bias_v[2]),
-            ],
+            bias,
             scale_m,
             fitted_windows: n,
             l2: cfg.l2,
