@@ -30,7 +30,9 @@ fn tiny_config() -> TrainConfig {
             dilation: 16,
         },
     ]);
-    cfg.epochs = 3;
+    cfg.epochs = 12;
+    cfg.lr = 3e-3;
+    cfg.patience = 0;
     cfg.batch_size = 32;
     cfg.window = WindowConfig {
         len: 200,
@@ -59,17 +61,18 @@ fn simulated_walks_train_save_load_and_locate() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let cfg = tiny_config();
+    let mut losses = Vec::new();
     let out = train(
         &cfg,
         &pipeline,
         &prepared,
         &split,
         &run,
-        &mut |_| {},
+        &mut |r| losses.push(r.train_loss),
         &AtomicBool::new(false),
     )
     .unwrap();
-    assert_eq!(out.epochs_done, 3);
+    assert_eq!(out.epochs_done, 12);
 
     // A service only needs the run directory.
     let loc = Localizer::load(&run).unwrap();
@@ -90,7 +93,6 @@ fn simulated_walks_train_save_load_and_locate() {
     let pred = loc.predict_set(&set, &refs).unwrap();
     let truth = set.targets(&refs);
     let stats = ErrorStats::compute(&pred, &truth).unwrap();
-    assert!(stats.mae_m.is_finite() && stats.mae_m > 0.0);
     // Positions come out in metres, inside the building's footprint (with slack).
     let [w, h] = data.building.footprint_m;
     assert!(
@@ -123,5 +125,20 @@ fn simulated_walks_train_save_load_and_locate() {
         .unwrap();
     let train_refs = train_set.windows(cfg.window, Some(&split.train));
     let guess = mean_position_guess(&train_set.targets(&train_refs), &truth).unwrap();
-    assert!(guess.mae_m > 0.0);
+    // The metrics are the mean Euclidean errors, recomputed here by hand.
+    let by_hand = |p: &[[f64; 2]], t: &[[f64; 2]]| {
+        p.iter().zip(t).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).sum::<f64>() / t.len() as f64
+    };
+    assert!((stats.mae_m - by_hand(&pred, &truth)).abs() < 1e-9);
+    let targets = train_set.targets(&train_refs);
+    let mean = [0, 1].map(|k| targets.iter().map(|t| t[k]).sum::<f64>() / targets.len() as f64);
+    assert!((guess.mae_m - by_hand(&vec![mean; truth.len()], &truth)).abs() < 1e-9);
+    // Training learns: the training loss of the last epoch is clearly below the first
+    // (measured: 0.855 -> 0.788 on this tiny network; a network that does not update, or
+    // a loss not wired to the weights, stays flat).
+    assert_eq!(losses.len(), 12);
+    assert!(
+        losses[11] < 0.95 * losses[0],
+        "training loss did not fall: {losses:?}"
+    );
 }
