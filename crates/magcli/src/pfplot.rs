@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::{Result, anyhow};
-use magcore::floorplan::WalkableGrid;
+use magcore::positioning::floorplan::WalkableGrid;
 use plotters::prelude::*;
 
 /// Most particles drawn per cloud (a random-free, evenly strided subset).

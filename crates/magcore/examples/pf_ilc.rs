@@ -20,11 +20,11 @@ use std::time::Instant;
 
 use magcore::gravity::GravityConfig;
 use magcore::io::{ReadOptions, read};
-use magcore::magmap::{MagMap, MagMapConfig};
-use magcore::particle::{
+use magcore::positioning::magmap::{MagMap, MagMapConfig};
+use magcore::positioning::particle::{
     EvalConfig, Floor, ParticleConfig, TraceFeatures, TrajectoryMetrics, trajectory_metrics,
 };
-use magcore::pdr::{PdrConfig, detect_steps, wrap_pi};
+use magcore::positioning::pdr::{PdrConfig, detect_steps, wrap_pi};
 use magcore::split::Split;
 use magcore::synth::{Preset, generate};
 use magcore::trace::Trace;
@@ -136,7 +136,7 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
     let mut biases: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for &i in &split.test {
         let t = &traces[i];
-        let hd = magcore::pdr::headings(&pdr_cfg, t)?;
+        let hd = magcore::positioning::pdr::headings(&pdr_cfg, t)?;
         let (res, hs): (Vec<[f64; 2]>, Vec<f64>) = t
             .pos_m
             .iter()
@@ -212,7 +212,7 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
     for &i in &split.test {
         let t = &traces[i];
         let steps = detect_steps(&pdr_cfg, t)?;
-        let oracle = magcore::pdr::trace_offset(&steps, t);
+        let oracle = magcore::positioning::pdr::trace_offset(&steps, t);
         for (pool, off, scale) in [
             (&mut dr, cal.offset_rad, cal.length_scale),
             (
@@ -324,7 +324,8 @@ fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: &PdrConfig)
     let mut pts: Vec<(usize, [f64; 2], f64, f64)> = Vec::new();
     let mut near_time = [(0.0, 0usize); 3]; // cross-trace pairs < 1 m: same hour, same day, other days
     for (ti, (t, p)) in traces.iter().zip(prepared).enumerate() {
-        let h = magcore::pdr::headings(pdr_cfg, t).unwrap_or_else(|_| vec![0.0; t.len()]);
+        let h =
+            magcore::positioning::pdr::headings(pdr_cfg, t).unwrap_or_else(|_| vec![0.0; t.len()]);
         for i in (0..t.len()).step_by(5) {
             pts.push((ti, t.pos_m[i], h[i], p.feats[i][0]));
             for j in (i + 5..t.len().min(i + 200)).step_by(5) {

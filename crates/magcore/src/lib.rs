@@ -1,10 +1,14 @@
 //! magcore: the math and data of magnetic indoor positioning, with no deep-learning dependency.
 //!
-//! Readers turn recordings into [`Trace`]s on a uniform clock; [`gravity`] estimates the up
-//! direction from the accelerometer; [`features`] computes the raw `(Mx, My, Mz)` or the
-//! rotation-invariant `(Mn, Mg)` input; [`rotation`] rotates data as the paper's experiments
-//! do; [`window`] cuts traces into network windows; [`metrics`] scores positions;
-//! [`synth`] simulates buildings and hand-held walks.
+//! It has two halves. The **window pipeline**: readers ([`io`]) turn recordings into
+//! [`Trace`]s on a uniform clock; [`gravity`] estimates the up direction from the
+//! accelerometer; [`features`] computes the raw `(Mx, My, Mz)` or the rotation-invariant
+//! `(Mn, Mg)` input; [`rotation`] rotates data as the paper's experiments do; [`window`] cuts
+//! traces into network windows, [`pipeline`] chains these steps, [`split`] divides traces
+//! into training, validation and test; [`metrics`] scores positions. **Trajectory-level
+//! positioning** ([`positioning`]): pedestrian dead reckoning, a magnetic map, the walkable
+//! area and a particle filter that localises whole traces from an unknown start. Beside
+//! both, [`synth`] simulates buildings and hand-held walks.
 //!
 //! From text to network windows, with the rotation invariance the paper relies on:
 //!
@@ -48,17 +52,14 @@ pub mod cache;
 pub mod durable;
 pub mod error;
 pub mod features;
-pub mod floorplan;
 pub mod geometry;
 pub mod gravity;
 pub mod io;
 pub mod knn;
-pub mod magmap;
 pub mod metrics;
 pub mod normalize;
-pub mod particle;
-pub mod pdr;
 pub mod pipeline;
+pub mod positioning;
 pub mod resample;
 pub mod rotation;
 pub mod split;

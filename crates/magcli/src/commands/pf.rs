@@ -6,8 +6,10 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use magcore::Trace;
-use magcore::particle::{EvalConfig, Localisation, ParticleConfig, WindowFix, evaluate_traces};
 use magcore::pipeline::trace_id;
+use magcore::positioning::particle::{
+    EvalConfig, Localisation, ParticleConfig, WindowFix, evaluate_traces,
+};
 use magnet_model::Localizer;
 use serde_json::json;
 

@@ -14,10 +14,10 @@
 //! frame (ILC: East-North-Up with magnetic north, so x = east); with the gyroscope only it
 //! is the yaw rate about the up axis (`ω·ĝ`, [`crate::gravity`]) integrated from 0 at the
 //! first sample. Either way the heading frame differs from a map frame by an unknown
-//! rotation: see [`HeadingCalibration`] and [`crate::particle`].
+//! rotation: see [`HeadingCalibration`] and [`crate::positioning::particle`].
 //!
 //! ```
-//! use magcore::pdr::{detect_steps, PdrConfig};
+//! use magcore::positioning::pdr::{detect_steps, PdrConfig};
 //! use magcore::synth::{generate, Preset};
 //! let mut cfg = Preset::SimCsl.config();
 //! cfg.walks = 1;

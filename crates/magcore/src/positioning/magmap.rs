@@ -16,7 +16,7 @@
 //! `Mg = M·ĝ` (µT). The map itself takes any number of channels.
 //!
 //! ```
-//! use magcore::magmap::{MagMap, MagMapConfig};
+//! use magcore::positioning::magmap::{MagMap, MagMapConfig};
 //! // A linear field sampled on a line: recovered where sampled, the prior far away.
 //! let pos: Vec<[f64; 2]> = (0..200).map(|i| [i as f64 * 0.1, 5.0]).collect();
 //! let val: Vec<Vec<f64>> = pos.iter().map(|p| vec![40.0 + p[0]]).collect();
@@ -188,7 +188,7 @@ impl MagMap {
                 "magnetic map: non-finite position or value",
             ));
         }
-        let [xmin, xmax, ymin, ymax] = crate::floorplan::bounds(pos_m);
+        let [xmin, xmax, ymin, ymax] = super::floorplan::bounds(pos_m);
         let c = cfg.cell_m;
         let x0 = xmin - cfg.margin_m;
         let y0 = ymin - cfg.margin_m;

@@ -6,7 +6,7 @@
 //! (The ILC floor images would give walls, but magcore has no image decoder.)
 //!
 //! ```
-//! use magcore::floorplan::WalkableGrid;
+//! use magcore::positioning::floorplan::WalkableGrid;
 //! let path: Vec<[f64; 2]> = (0..100).map(|i| [i as f64 * 0.2, 0.0]).collect();
 //! let g = WalkableGrid::from_positions(&path, 0.5, 2.0).unwrap();
 //! assert!(g.is_walkable(10.0, 1.5));

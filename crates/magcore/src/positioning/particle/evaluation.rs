@@ -1,0 +1,551 @@
+//! Trajectory-level evaluation: a [`Floor`] (map, walkable area, coverage, PDR calibration)
+//! learned from training traces, every test trace localised with [`super::run`] and scored
+//! with [`trajectory_metrics`] (time to first fix, error after it, error where the training
+//! traces cover the floor), and the scores pooled into an [`EvalSummary`].
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::filter::{FilterOutput, OffsetPrior, ParticleConfig, WindowFix, run};
+use crate::error::{Error, Result};
+use crate::gravity::{GravityConfig, estimate_up};
+use crate::metrics::mean_position_guess;
+use crate::positioning::floorplan::WalkableGrid;
+use crate::positioning::magmap::{MagMap, MagMapConfig, map_features};
+use crate::positioning::pdr::{
+    HeadingCalibration, PdrConfig, calibrate, detect_steps, trace_offset, wrap_pi,
+};
+use crate::trace::Trace;
+
+/// Errors of one estimated trajectory.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+pub struct TrajectoryMetrics {
+    /// Samples scored.
+    pub samples: usize,
+    /// Mean error over all samples, m.
+    pub mean_m: f64,
+    /// Time to first fix: the first sample time t such that the error stays below
+    /// `fix_radius_m` at every sample in [t, t + hold_s], a window that must end inside the
+    /// trace; `None` when that never happens.
+    pub ttff_s: Option<f64>,
+    /// Samples from the first fix on.
+    pub after_fix_samples: usize,
+    /// Mean error over those samples (later divergences included), m.
+    pub after_fix_mean_m: Option<f64>,
+    /// Samples whose true position is "covered" (e.g. within 3 m of a training position).
+    pub covered_samples: usize,
+    /// Mean error over the covered samples, m.
+    pub covered_mean_m: Option<f64>,
+}
+
+/// Scores `pred` against `truth` at times `t_s`; `covered[i]` flags samples for the covered
+/// subset. See [`TrajectoryMetrics`] for the definitions. Errors on mismatched lengths.
+pub fn trajectory_metrics(
+    t_s: &[f64],
+    pred: &[[f64; 2]],
+    truth: &[[f64; 2]],
+    covered: Option<&[bool]>,
+    fix_radius_m: f64,
+    hold_s: f64,
+) -> Result<TrajectoryMetrics> {
+    let n = t_s.len();
+    if pred.len() != n || truth.len() != n || covered.is_some_and(|c| c.len() != n) {
+        return Err(Error::data(
+            "",
+            format!(
+                "trajectory metrics: {n} times, {} predictions, {} truths",
+                pred.len(),
+                truth.len()
+            ),
+        ));
+    }
+    let err: Vec<f64> = pred
+        .iter()
+        .zip(truth)
+        .map(|(p, q)| crate::geometry::distance(*p, *q))
+        .collect();
+    let mut m = TrajectoryMetrics {
+        samples: n,
+        ..Default::default()
+    };
+    if n == 0 {
+        return Ok(m);
+    }
+    m.mean_m = err.iter().sum::<f64>() / n as f64;
+    // next_bad[i]: first index >= i whose error is >= the radius (n if none).
+    let mut next_bad = vec![n; n + 1];
+    for i in (0..n).rev() {
+        next_bad[i] = if err[i] >= fix_radius_m {
+            i
+        } else {
+            next_bad[i + 1]
+        };
+    }
+    let t_end = t_s[n - 1];
+    let mut j = 0usize;
+    for i in 0..n {
+        if t_s[i] + hold_s > t_end + 1e-9 {
+            break;
+        }
+        while j < n && t_s[j] <= t_s[i] + hold_s + 1e-9 {
+            j += 1;
+        }
+        // Samples i..j are the window.
+        if next_bad[i] >= j {
+            m.ttff_s = Some(t_s[i]);
+            m.after_fix_samples = n - i;
+            m.after_fix_mean_m = Some(err[i..].iter().sum::<f64>() / (n - i) as f64);
+            break;
+        }
+    }
+    if let Some(c) = covered {
+        let (s, k) = err
+            .iter()
+            .zip(c)
+            .filter(|(_, c)| **c)
+            .fold((0.0, 0usize), |(s, k), (e, _)| (s + e, k + 1));
+        m.covered_samples = k;
+        m.covered_mean_m = (k > 0).then(|| s / k as f64);
+    }
+    Ok(m)
+}
+
+/// Settings of a trajectory-level evaluation ([`evaluate_traces`]): how the floor is learned
+/// from training traces and how test traces are localised and scored.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Filter settings. `length_scale` and (with `learned_offset`) `offset_prior` are
+    /// replaced by the PDR calibration; trace `k` of the test list runs with seed `seed + k`.
+    pub particle: ParticleConfig,
+    /// Step detection.
+    pub pdr: PdrConfig,
+    /// Magnetic map.
+    pub map: MagMapConfig,
+    /// Up-direction estimate of the map features.
+    pub gravity: GravityConfig,
+    /// Cell of the walkable grid, m.
+    pub walkable_cell_m: f64,
+    /// Dilation of the training positions into the walkable grid, m.
+    pub walkable_radius_m: f64,
+    /// A test sample is "covered" within this distance of a training position, m.
+    pub cover_radius_m: f64,
+    /// Error radius of a fix, m ([`TrajectoryMetrics::ttff_s`]).
+    pub fix_radius_m: f64,
+    /// How long the error must stay within the radius for a fix, s.
+    pub hold_s: f64,
+    /// Heading-offset prior from the calibration (`true`) or uniform (`false`).
+    pub learned_offset: bool,
+    /// Smallest standard deviation of the learned offset prior, rad.
+    pub min_offset_sd_rad: f64,
+    /// Tracking instead of global localisation: start at the true first position with this
+    /// standard deviation, m.
+    pub start_from_truth_sd_m: Option<f64>,
+    /// The first this many test traces keep particle snapshots.
+    pub snapshot_traces: usize,
+    /// Snapshots per such trace (evenly spaced over its steps, the first step included).
+    pub snapshots_per_trace: usize,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig {
+            particle: ParticleConfig::default(),
+            pdr: PdrConfig::default(),
+            map: MagMapConfig::default(),
+            gravity: GravityConfig::default(),
+            walkable_cell_m: 0.5,
+            walkable_radius_m: 3.0,
+            cover_radius_m: 3.0,
+            fix_radius_m: 5.0,
+            hold_s: 5.0,
+            learned_offset: true,
+            min_offset_sd_rad: 0.1,
+            start_from_truth_sd_m: None,
+            snapshot_traces: 0,
+            snapshots_per_trace: 4,
+        }
+    }
+}
+
+/// Up-vectors and map channels (`[Mn, Mg]`, [`map_features`]) of one trace.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceFeatures {
+    /// Unit up-vector of every sample (sensor frame).
+    pub up: Vec<Vector3<f64>>,
+    /// Map channels of every sample.
+    pub feats: Vec<Vec<f64>>,
+}
+
+impl TraceFeatures {
+    /// Estimates gravity and computes the map channels of `trace`.
+    pub fn compute(gravity: &GravityConfig, trace: &Trace) -> Result<TraceFeatures> {
+        let up = estimate_up(gravity, trace)?;
+        let feats = map_features(trace, &up)?
+            .into_iter()
+            .map(|f| f.to_vec())
+            .collect();
+        Ok(TraceFeatures { up, feats })
+    }
+}
+
+/// What the training traces give the filter: map, walkable area, coverage and PDR calibration.
+#[derive(Clone, Debug)]
+pub struct Floor {
+    /// Magnetic map of the training features.
+    pub map: MagMap,
+    /// Training positions dilated by [`EvalConfig::walkable_radius_m`].
+    pub walkable: WalkableGrid,
+    /// Training positions dilated by [`EvalConfig::cover_radius_m`] (0.25 m cells).
+    pub cover: WalkableGrid,
+    /// Heading offset and step-length scale learned on the training traces.
+    pub calibration: HeadingCalibration,
+    /// All training positions.
+    pub train_pos: Vec<[f64; 2]>,
+}
+
+impl Floor {
+    /// Learns the floor from `traces[i]` for `i` in `train`, `features[i]` being their
+    /// [`TraceFeatures`]. Errors on an empty or out-of-range training list and on what the
+    /// map, grid and calibration reject.
+    pub fn build(
+        cfg: &EvalConfig,
+        traces: &[Trace],
+        features: &[TraceFeatures],
+        train: &[usize],
+    ) -> Result<Floor> {
+        check_indices(traces, features, train, "training")?;
+        let tr: Vec<&Trace> = train.iter().map(|&i| &traces[i]).collect();
+        let calibration = calibrate(&cfg.pdr, &tr)?;
+        let mut pos = Vec::new();
+        let mut vals = Vec::new();
+        for &i in train {
+            pos.extend_from_slice(&traces[i].pos_m);
+            vals.extend(features[i].feats.iter().cloned());
+        }
+        let map = MagMap::build(&cfg.map, &pos, &vals, 2)?;
+        let walkable =
+            WalkableGrid::from_positions(&pos, cfg.walkable_cell_m, cfg.walkable_radius_m)?;
+        let cover = WalkableGrid::from_positions(&pos, 0.25, cfg.cover_radius_m)?;
+        Ok(Floor {
+            map,
+            walkable,
+            cover,
+            calibration,
+            train_pos: pos,
+        })
+    }
+
+    /// The filter settings of test trace number `k` (seed, calibration, start).
+    pub fn particle_config(&self, cfg: &EvalConfig, k: usize, trace: &Trace) -> ParticleConfig {
+        let cal = &self.calibration;
+        let mut p = ParticleConfig {
+            seed: cfg.particle.seed.wrapping_add(k as u64),
+            length_scale: cal.length_scale,
+            ..cfg.particle.clone()
+        };
+        if cfg.learned_offset {
+            p.offset_prior = OffsetPrior::Normal {
+                mean_rad: cal.offset_rad,
+                sd_rad: cal.spread_rad.max(cfg.min_offset_sd_rad),
+            };
+        }
+        if let (Some(sd), Some(p0)) = (cfg.start_from_truth_sd_m, trace.pos_m.first()) {
+            p.start = Some([p0[0], p0[1], sd]);
+        }
+        p
+    }
+
+    /// Localises `traces[i]` for `i` in `test` from an unknown start and scores the online
+    /// and smoothed estimates; `progress` is called after each trace.
+    ///
+    /// `fixes[k]`, when given, are window predictions on `traces[test[k]]` (e.g. a CNN's,
+    /// with its uncertainty) that weight the particles beside the map.
+    pub fn localise(
+        &self,
+        cfg: &EvalConfig,
+        traces: &[Trace],
+        features: &[TraceFeatures],
+        test: &[usize],
+        fixes: Option<&[Vec<WindowFix>]>,
+        mut progress: impl FnMut(&Localisation),
+    ) -> Result<Evaluation> {
+        check_indices(traces, features, test, "test")?;
+        if let Some(f) = fixes
+            && f.len() != test.len()
+        {
+            return Err(Error::data(
+                "",
+                format!(
+                    "{} window-fix lists for {} test traces",
+                    f.len(),
+                    test.len()
+                ),
+            ));
+        }
+        let mut out = Vec::with_capacity(test.len());
+        for (k, &i) in test.iter().enumerate() {
+            let t = &traces[i];
+            let steps = detect_steps(&cfg.pdr, t)?;
+            let mut pc = self.particle_config(cfg, k, t);
+            if k < cfg.snapshot_traces {
+                let per = cfg.snapshots_per_trace.max(1);
+                pc.snapshot_every = Some(steps.len().div_ceil(per).max(1));
+            }
+            let output = run(
+                &pc,
+                &self.map,
+                &self.walkable,
+                &steps,
+                &features[i].feats,
+                fixes.map(|f| f[k].as_slice()),
+            )?;
+            let covered: Vec<bool> = t
+                .pos_m
+                .iter()
+                .map(|p| self.cover.is_walkable(p[0], p[1]))
+                .collect();
+            let score = |pred: &[[f64; 2]]| {
+                trajectory_metrics(
+                    &t.t_s,
+                    pred,
+                    &t.pos_m,
+                    Some(&covered),
+                    cfg.fix_radius_m,
+                    cfg.hold_s,
+                )
+            };
+            let online = score(&output.online_m)?;
+            let smoothed = score(&output.smoothed_m)?;
+            let offset_error_rad =
+                trace_offset(&steps, t).map(|(o, _, _, _)| wrap_pi(output.offset_rad - o).abs());
+            let loc = Localisation {
+                trace: i,
+                output,
+                covered,
+                online,
+                smoothed,
+                offset_error_rad,
+            };
+            progress(&loc);
+            out.push(loc);
+        }
+        let truth: Vec<[f64; 2]> = test
+            .iter()
+            .flat_map(|&i| traces[i].pos_m.iter().copied())
+            .collect();
+        let guess_mae_m = mean_position_guess(&self.train_pos, &truth)?.mae_m;
+        let summary = EvalSummary::pool(guess_mae_m, &out);
+        Ok(Evaluation {
+            traces: out,
+            summary,
+        })
+    }
+}
+
+fn check_indices(
+    traces: &[Trace],
+    features: &[TraceFeatures],
+    idx: &[usize],
+    what: &str,
+) -> Result<()> {
+    if features.len() != traces.len() {
+        return Err(Error::data(
+            "",
+            format!(
+                "{} feature sets for {} traces",
+                features.len(),
+                traces.len()
+            ),
+        ));
+    }
+    if idx.is_empty() {
+        return Err(Error::data("", format!("no {what} traces")));
+    }
+    if let Some(i) = idx.iter().find(|&&i| i >= traces.len()) {
+        return Err(Error::data(
+            "",
+            format!("{what} trace {i} out of {} traces", traces.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// One localised test trace.
+#[derive(Clone, Debug)]
+pub struct Localisation {
+    /// Index of the trace in the data.
+    pub trace: usize,
+    /// The filter's estimates (and snapshots, if asked for).
+    pub output: FilterOutput,
+    /// Which samples are covered by training positions.
+    pub covered: Vec<bool>,
+    /// Scores of the online estimate.
+    pub online: TrajectoryMetrics,
+    /// Scores of the smoothed estimate.
+    pub smoothed: TrajectoryMetrics,
+    /// |estimated − true| heading offset, rad (`None` without usable steps).
+    pub offset_error_rad: Option<f64>,
+}
+
+/// Metrics pooled over the samples of all test traces.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct EvalSummary {
+    /// Mean error of the mean-training-position guess, m.
+    pub mean_guess_mae_m: f64,
+    /// Online estimate, all samples, m.
+    pub pf_online_mae_m: f64,
+    /// Online estimate from the first fix on (converged traces only), m.
+    pub pf_online_after_fix_mae_m: Option<f64>,
+    /// Online estimate, covered samples, m.
+    pub pf_online_covered_mae_m: Option<f64>,
+    /// Smoothed estimate, all samples, m.
+    pub pf_smoothed_mae_m: f64,
+    /// Smoothed estimate, covered samples, m.
+    pub pf_smoothed_covered_mae_m: Option<f64>,
+    /// Median time to first fix of the converged traces, s.
+    pub ttff_median_s: Option<f64>,
+    /// Test traces with a fix.
+    pub converged_traces: usize,
+    /// Test traces.
+    pub test_traces: usize,
+    /// Fraction of test samples covered by training positions.
+    pub covered_fraction: f64,
+    /// Median heading-offset error, degrees.
+    pub offset_error_median_deg: Option<f64>,
+}
+
+impl EvalSummary {
+    /// Pools per-trace metrics (sample-weighted means).
+    pub fn pool(mean_guess_mae_m: f64, locs: &[Localisation]) -> EvalSummary {
+        let pooled = |f: &dyn Fn(&TrajectoryMetrics) -> Option<(f64, usize)>, on: bool| {
+            let (s, n) = locs
+                .iter()
+                .filter_map(|l| f(if on { &l.online } else { &l.smoothed }))
+                .fold((0.0, 0usize), |(s, n), (m, k)| (s + m * k as f64, n + k));
+            (n > 0).then(|| s / n as f64)
+        };
+        let all = |m: &TrajectoryMetrics| Some((m.mean_m, m.samples));
+        let fix = |m: &TrajectoryMetrics| m.after_fix_mean_m.map(|a| (a, m.after_fix_samples));
+        let cov = |m: &TrajectoryMetrics| m.covered_mean_m.map(|c| (c, m.covered_samples));
+        let median = |v: Vec<f64>| Some(crate::stats::median(&v)).filter(|m| !m.is_nan());
+        let samples: usize = locs.iter().map(|l| l.online.samples).sum();
+        let covered: usize = locs.iter().map(|l| l.online.covered_samples).sum();
+        EvalSummary {
+            mean_guess_mae_m,
+            pf_online_mae_m: pooled(&all, true).unwrap_or(f64::NAN),
+            pf_online_after_fix_mae_m: pooled(&fix, true),
+            pf_online_covered_mae_m: pooled(&cov, true),
+            pf_smoothed_mae_m: pooled(&all, false).unwrap_or(f64::NAN),
+            pf_smoothed_covered_mae_m: pooled(&cov, false),
+            ttff_median_s: median(locs.iter().filter_map(|l| l.online.ttff_s).collect()),
+            converged_traces: locs.iter().filter(|l| l.online.ttff_s.is_some()).count(),
+            test_traces: locs.len(),
+            covered_fraction: covered as f64 / samples.max(1) as f64,
+            offset_error_median_deg: median(
+                locs.iter()
+                    .filter_map(|l| l.offset_error_rad.map(f64::to_degrees))
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// The test traces localised, with pooled metrics.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// Per test trace, in the order of the test list.
+    pub traces: Vec<Localisation>,
+    /// Pooled metrics.
+    pub summary: EvalSummary,
+}
+
+/// Learns the floor from the `train` traces and localises every `test` trace from an
+/// unknown start: map features, [`Floor::build`], [`Floor::localise`].
+pub fn evaluate_traces(
+    cfg: &EvalConfig,
+    traces: &[Trace],
+    train: &[usize],
+    test: &[usize],
+    fixes: Option<&[Vec<WindowFix>]>,
+    progress: impl FnMut(&Localisation),
+) -> Result<(Floor, Evaluation)> {
+    let features = traces
+        .iter()
+        .map(|t| TraceFeatures::compute(&cfg.gravity, t))
+        .collect::<Result<Vec<_>>>()?;
+    let floor = Floor::build(cfg, traces, &features, train)?;
+    let ev = floor.localise(cfg, traces, &features, test, fixes, progress)?;
+    Ok((floor, ev))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_fix_needs_the_error_to_stay_small_for_the_hold_time() {
+        let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.1).collect();
+        let truth = vec![[0.0, 0.0]; 100];
+        // Error 10 m, then 1 m from 2 s, a 6 m blip at 3 s, 1 m from 3.1 s on.
+        let pred: Vec<[f64; 2]> = (0..100)
+            .map(|i| match i {
+                0..20 => [10.0, 0.0],
+                30 => [6.0, 0.0],
+                _ => [1.0, 0.0],
+            })
+            .collect();
+        let covered: Vec<bool> = (0..100).map(|i| i >= 50).collect();
+        let m = trajectory_metrics(&t, &pred, &truth, Some(&covered), 5.0, 5.0).unwrap();
+        assert_eq!(m.ttff_s, Some(3.1));
+        assert_eq!(m.after_fix_samples, 69);
+        assert!((m.after_fix_mean_m.unwrap() - 1.0).abs() < 1e-12);
+        assert!((m.covered_mean_m.unwrap() - 1.0).abs() < 1e-12);
+        let m = trajectory_metrics(&t, &pred, &truth, None, 5.0, 20.0).unwrap();
+        assert_eq!(m.ttff_s, None);
+    }
+
+    #[test]
+    fn evaluate_traces_localises_simulated_walks_from_an_unknown_start() {
+        let mut sc = crate::synth::Preset::SimCsl.config();
+        sc.walks = 14;
+        sc.walk_duration_s = [120.0, 150.0];
+        let traces = crate::synth::generate(&sc, 5).unwrap().traces;
+        let train: Vec<usize> = (0..11).collect();
+        let test = [11, 12, 13];
+        let cfg = EvalConfig {
+            particle: ParticleConfig {
+                n_particles: 1500,
+                ..ParticleConfig::default()
+            },
+            snapshot_traces: 1,
+            snapshots_per_trace: 3,
+            ..EvalConfig::default()
+        };
+        let mut seen = Vec::new();
+        let (floor, ev) =
+            evaluate_traces(&cfg, &traces, &train, &test, None, |l| seen.push(l.trace)).unwrap();
+        assert_eq!(seen, test);
+        let s = ev.summary;
+        assert_eq!(s.test_traces, 3);
+        assert!(s.pf_smoothed_mae_m < 0.5 * s.mean_guess_mae_m, "{s:?}");
+        assert!(
+            s.covered_fraction > 0.5 && s.covered_fraction <= 1.0,
+            "{s:?}"
+        );
+        assert!(floor.walkable.area_m2() > 0.0);
+        assert_eq!(ev.traces[0].output.snapshots.len(), 3);
+        assert!(ev.traces[1].output.snapshots.is_empty());
+        // Pooled means are sample-weighted per-trace means.
+        let n: usize = ev.traces.iter().map(|l| l.online.samples).sum();
+        let pooled: f64 = ev
+            .traces
+            .iter()
+            .map(|l| l.online.mean_m * l.online.samples as f64)
+            .sum::<f64>()
+            / n as f64;
+        assert!((pooled - s.pf_online_mae_m).abs() < 1e-9);
+        // Bad index lists are errors, not panics.
+        assert!(evaluate_traces(&cfg, &traces, &train, &[], None, |_| {}).is_err());
+        assert!(evaluate_traces(&cfg, &traces, &train, &[99], None, |_| {}).is_err());
+    }
+}
