@@ -24,8 +24,9 @@ use magcore::positioning::magmap::{MagMap, MagMapConfig};
 use magcore::positioning::particle::{
     EvalConfig, Floor, ParticleConfig, TraceFeatures, TrajectoryMetrics, trajectory_metrics,
 };
-use magcore::positioning::pdr::{PdrConfig, detect_steps, wrap_pi};
+use magcore::positioning::pdr::{PdrConfig, Step, detect_steps, wrap_pi};
 use magcore::split::Split;
+use magcore::stats::median;
 use magcore::synth::{Preset, generate};
 use magcore::trace::Trace;
 
@@ -48,6 +49,8 @@ impl Pool {
 
 type Prepared = TraceFeatures;
 
+/// One floor: learns the floor from 70 % of the traces, prints the diagnostics, then the
+/// filter's table for each variant.
 fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<()> {
     let t_start = Instant::now();
     let split = Split::by_fraction(traces.len(), 0.7, 0.0, 0)?;
@@ -55,9 +58,34 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         .iter()
         .map(|t| TraceFeatures::compute(&GravityConfig::default(), t))
         .collect::<magcore::Result<_>>()?;
-    let pdr_cfg = PdrConfig::default();
+    let base = base_config(particles);
+    let t_map = Instant::now();
+    let floor = Floor::build(&base, traces, &prepared, &split.train)?;
+    print_floor(name, traces, &split, &floor, t_map.elapsed().as_secs_f64());
+    map_residuals(traces, &prepared, &split, &floor);
+    dense_map_residuals(traces, &prepared, &split, &floor.map, &base.pdr)?;
+    dead_reckoning(traces, &split, &floor, &base.pdr)?;
+    let quick = std::env::var("PF_QUICK").is_ok();
+    if !quick {
+        field_structure(traces, &prepared, &base.pdr);
+        time_shift_scan(traces, &prepared, &split)?;
+    }
+    filter_table(
+        name,
+        traces,
+        &prepared,
+        &split,
+        &floor,
+        &variants(&base, quick),
+    )?;
+    println!("({name}: {:.1} s)", t_start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// The evaluation settings of the first variant, with the parameter-study overrides.
+fn base_config(particles: usize) -> EvalConfig {
     let noise = env_f64("PF_NOISE", 1.0);
-    let base = EvalConfig {
+    EvalConfig {
         particle: ParticleConfig {
             n_particles: particles,
             likelihood_power: env_f64("PF_LP", 0.5),
@@ -65,34 +93,29 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
             noise: vec![noise, noise],
             ..ParticleConfig::default()
         },
-        pdr: pdr_cfg.clone(),
+        pdr: PdrConfig::default(),
         map: MagMapConfig {
             bandwidth_m: env_f64("PF_BW", 1.0),
             ..MagMapConfig::default()
         },
         walkable_radius_m: env_f64("PF_RADIUS", 3.0),
         ..EvalConfig::default()
-    };
-    let t_map = Instant::now();
-    let floor = Floor::build(&base, traces, &prepared, &split.train)?;
-    let map_s = t_map.elapsed().as_secs_f64();
-    let (map, walk, cover, cal) = (
-        &floor.map,
-        &floor.walkable,
-        &floor.cover,
-        &floor.calibration,
-    );
-    let train_pos = &floor.train_pos;
+    }
+}
+
+/// Sizes of the split, the map and the walkable area, and the PDR calibration.
+fn print_floor(name: &str, traces: &[Trace], split: &Split, floor: &Floor, map_s: f64) {
+    let (map, cal) = (&floor.map, &floor.calibration);
     println!(
         "\n## {name}: {} traces ({} train / {} test), {:.0} train samples; map, grid and calibration built in {:.3} s ({}x{} map cells); walkable {:.0} m²",
         traces.len(),
         split.train.len(),
         split.test.len(),
-        train_pos.len(),
+        floor.train_pos.len(),
         map_s,
         map.nx,
         map.ny,
-        walk.area_m2()
+        floor.walkable.area_m2()
     );
     println!(
         "PDR calibration on training traces: heading offset {:.1}° (spread over traces {:.1}°), step-length scale {:.3}",
@@ -100,12 +123,17 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         cal.spread_rad.to_degrees(),
         cal.length_scale
     );
-    // Diagnostics: how well does the map predict test features at the true positions?
+}
+
+/// How well the map predicts the test features at the true positions, on all and on the
+/// covered test samples.
+fn map_residuals(traces: &[Trace], prepared: &[Prepared], split: &Split, floor: &Floor) {
+    let map = &floor.map;
     let (mut r2, mut r2_cov, mut n_all, mut n_cov) = ([0.0; 2], [0.0; 2], 0usize, 0usize);
     for &i in &split.test {
         let t = &traces[i];
-        for (p, f) in t.pos_m.iter().zip(&prepared[i].feats) {
-            let covered = cover.is_walkable(p[0], p[1]);
+        let covered = floor.covered(&t.pos_m);
+        for ((p, f), &covered) in t.pos_m.iter().zip(&prepared[i].feats).zip(&covered) {
             for c in 0..2 {
                 let (m, _) = map.predict(p[0], p[1], c);
                 r2[c] += (f[c] - m).powi(2);
@@ -129,51 +157,74 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         sd(0),
         sd(1)
     );
-    // Where the map is dense (kernel weight > 10 samples, i.e. a training trace within ~1 m):
-    // residual rms, per-trace mean residual (bias) and the rms once that bias is removed.
-    let (mut d2, mut d2_unb, mut dn) = ([0.0; 2], [0.0; 2], 0usize);
-    let mut d2_hdg = [0.0; 2];
+}
+
+/// Residuals `[Mn, Mg]` of a test trace against the map at its true positions where the map
+/// is dense (kernel weight > 10 samples, i.e. a training trace within ~1 m), with the PDR
+/// heading of each such sample.
+fn dense_residuals(
+    t: &Trace,
+    feats: &[Vec<f64>],
+    map: &MagMap,
+    pdr_cfg: &PdrConfig,
+) -> magcore::Result<(Vec<[f64; 2]>, Vec<f64>)> {
+    let hd = magcore::positioning::pdr::headings(pdr_cfg, t)?;
+    Ok(t.pos_m
+        .iter()
+        .zip(feats)
+        .zip(&hd)
+        .filter(|((p, _), _)| map.weight_at(p[0], p[1]) > 10.0)
+        .map(|((p, f), h)| {
+            (
+                [
+                    f[0] - map.predict(p[0], p[1], 0).0,
+                    f[1] - map.predict(p[0], p[1], 1).0,
+                ],
+                *h,
+            )
+        })
+        .unzip())
+}
+
+/// Sum of squared residuals of channel `c` once a heading-dependent bias (a residual hard
+/// iron, `a + b cos h + c sin h`) is fitted by least squares; `None` when singular.
+fn heading_bias_ss(res: &[[f64; 2]], hs: &[f64], c: usize) -> Option<f64> {
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for (r, h) in res.iter().zip(hs) {
+        let a = nalgebra::Vector3::new(1.0, h.cos(), h.sin());
+        ata += a * a.transpose();
+        atb += a * r[c];
+    }
+    let x = ata.try_inverse().map(|m| m * atb)?;
+    Some(
+        res.iter()
+            .zip(hs)
+            .map(|(r, h)| (r[c] - x[0] - x[1] * h.cos() - x[2] * h.sin()).powi(2))
+            .sum::<f64>(),
+    )
+}
+
+/// Where the map is dense: residual rms, the median per-trace mean residual (bias) and the
+/// rms once that bias, or a heading-dependent one, is removed.
+fn dense_map_residuals(
+    traces: &[Trace],
+    prepared: &[Prepared],
+    split: &Split,
+    map: &MagMap,
+    pdr_cfg: &PdrConfig,
+) -> magcore::Result<()> {
+    let (mut d2, mut d2_unb, mut d2_hdg, mut dn) = ([0.0; 2], [0.0; 2], [0.0; 2], 0usize);
     let mut biases: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for &i in &split.test {
-        let t = &traces[i];
-        let hd = magcore::positioning::pdr::headings(&pdr_cfg, t)?;
-        let (res, hs): (Vec<[f64; 2]>, Vec<f64>) = t
-            .pos_m
-            .iter()
-            .zip(&prepared[i].feats)
-            .zip(&hd)
-            .filter(|((p, _), _)| map.weight_at(p[0], p[1]) > 10.0)
-            .map(|((p, f), h)| {
-                (
-                    [
-                        f[0] - map.predict(p[0], p[1], 0).0,
-                        f[1] - map.predict(p[0], p[1], 1).0,
-                    ],
-                    *h,
-                )
-            })
-            .unzip();
+        let (res, hs) = dense_residuals(&traces[i], &prepared[i].feats, map, pdr_cfg)?;
         if res.len() < 100 {
             continue;
         }
-        // Heading-dependent bias (a residual hard iron): least squares on [1, cos h, sin h].
         for c in 0..2 {
-            let mut ata = nalgebra::Matrix3::<f64>::zeros();
-            let mut atb = nalgebra::Vector3::<f64>::zeros();
-            for (r, h) in res.iter().zip(&hs) {
-                let a = nalgebra::Vector3::new(1.0, h.cos(), h.sin());
-                ata += a * a.transpose();
-                atb += a * r[c];
+            if let Some(ss) = heading_bias_ss(&res, &hs, c) {
+                d2_hdg[c] += ss;
             }
-            if let Some(x) = ata.try_inverse().map(|m| m * atb) {
-                d2_hdg[c] += res
-                    .iter()
-                    .zip(&hs)
-                    .map(|(r, h)| (r[c] - x[0] - x[1] * h.cos() - x[2] * h.sin()).powi(2))
-                    .sum::<f64>();
-            }
-        }
-        for c in 0..2 {
             let b = res.iter().map(|r| r[c]).sum::<f64>() / res.len() as f64;
             biases[c].push(b.abs());
             d2[c] += res.iter().map(|r| r[c] * r[c]).sum::<f64>();
@@ -181,23 +232,14 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         }
         dn += res.len();
     }
-    for b in biases.iter_mut() {
-        b.sort_by(f64::total_cmp);
-    }
     let rms = |x: f64| (x / dn.max(1) as f64).sqrt();
     println!(
         "dense-map test samples {dn} ({} traces): residual Mn {:.2} / Mg {:.2} µT rms; median |per-trace bias| Mn {:.2} / Mg {:.2} µT; without the bias Mn {:.2} / Mg {:.2} µT",
         biases[0].len(),
         rms(d2[0]),
         rms(d2[1]),
-        biases[0]
-            .get(biases[0].len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN),
-        biases[1]
-            .get(biases[1].len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN),
+        median(&biases[0]),
+        median(&biases[1]),
         rms(d2_unb[0]),
         rms(d2_unb[1]),
     );
@@ -206,12 +248,49 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         rms(d2_hdg[0]),
         rms(d2_hdg[1])
     );
-    // Dead reckoning from the true start with the learned offset and scale.
+    Ok(())
+}
+
+/// Positions per sample from `start`, advanced at each step by its length times `scale` in
+/// its heading plus `offset_rad`.
+fn dead_reckon(
+    t: &Trace,
+    steps: &[Step],
+    start: [f64; 2],
+    offset_rad: f64,
+    scale: f64,
+) -> Vec<[f64; 2]> {
+    let mut p = start;
+    let mut k = 0;
+    (0..t.len())
+        .map(|j| {
+            while k < steps.len() && steps[k].index <= j {
+                let h = steps[k].heading_rad + offset_rad;
+                p = [
+                    p[0] + scale * steps[k].length_m * h.cos(),
+                    p[1] + scale * steps[k].length_m * h.sin(),
+                ];
+                k += 1;
+            }
+            p
+        })
+        .collect()
+}
+
+/// Dead reckoning from the true start with the learned offset and scale, and with each
+/// trace's own (oracle) offset and scale.
+fn dead_reckoning(
+    traces: &[Trace],
+    split: &Split,
+    floor: &Floor,
+    pdr_cfg: &PdrConfig,
+) -> magcore::Result<()> {
+    let cal = &floor.calibration;
     let mut dr = Pool::default();
     let mut dr_oracle = Pool::default();
     for &i in &split.test {
         let t = &traces[i];
-        let steps = detect_steps(&pdr_cfg, t)?;
+        let steps = detect_steps(pdr_cfg, t)?;
         let oracle = magcore::positioning::pdr::trace_offset(&steps, t);
         for (pool, off, scale) in [
             (&mut dr, cal.offset_rad, cal.length_scale),
@@ -221,20 +300,7 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
                 oracle.map_or(cal.length_scale, |o| o.2 / o.3.max(1e-9)),
             ),
         ] {
-            let mut p = t.pos_m[0];
-            let mut est = vec![p; t.len()];
-            let mut k = 0;
-            for (j, e) in est.iter_mut().enumerate() {
-                while k < steps.len() && steps[k].index <= j {
-                    let h = steps[k].heading_rad + off;
-                    p = [
-                        p[0] + scale * steps[k].length_m * h.cos(),
-                        p[1] + scale * steps[k].length_m * h.sin(),
-                    ];
-                    k += 1;
-                }
-                *e = p;
-            }
+            let est = dead_reckon(t, &steps, t.pos_m[0], off, scale);
             pool.add(&trajectory_metrics(&t.t_s, &est, &t.pos_m, None, 5.0, 5.0)?);
         }
     }
@@ -243,11 +309,12 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
         dr.mean(),
         dr_oracle.mean()
     );
-    if std::env::var("PF_QUICK").is_err() {
-        field_structure(traces, &prepared, &pdr_cfg);
-        time_shift_scan(traces, &prepared, &split)?;
-    }
-    let mut variants: Vec<(&str, EvalConfig)> = vec![
+    Ok(())
+}
+
+/// The filter variants of the table (only the first with `quick`).
+fn variants(base: &EvalConfig, quick: bool) -> Vec<(&'static str, EvalConfig)> {
+    let mut variants = vec![
         ("learned offset", base.clone()),
         (
             "learned offset + bias",
@@ -274,17 +341,31 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
             },
         ),
     ];
-    if std::env::var("PF_QUICK").is_ok() {
+    if quick {
         variants.truncate(1);
     }
+    variants
+}
+
+/// Localises the test traces with each variant and prints one table row per variant, after
+/// the mean-position guess.
+fn filter_table(
+    name: &str,
+    traces: &[Trace],
+    prepared: &[Prepared],
+    split: &Split,
+    floor: &Floor,
+    variants: &[(&str, EvalConfig)],
+) -> magcore::Result<()> {
     println!(
         "\n| {name} | online overall m | online after fix m | online covered m | smoothed overall m | smoothed covered m | converged | median TTFF s | offset err ° |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    let f1 = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     for (k, (vname, cfg)) in variants.iter().enumerate() {
         let s = floor
-            .localise(cfg, traces, &prepared, &split.test, None, |_| {})?
+            .localise(cfg, traces, prepared, &split.test, None, |_| {})?
             .summary;
         if k == 0 {
             println!(
@@ -301,13 +382,10 @@ fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<(
             f(s.pf_smoothed_covered_mae_m),
             s.converged_traces,
             s.test_traces,
-            s.ttff_median_s
-                .map_or("-".to_string(), |t| format!("{t:.1}")),
-            s.offset_error_median_deg
-                .map_or("-".to_string(), |t| format!("{t:.1}")),
+            f1(s.ttff_median_s),
+            f1(s.offset_error_median_deg),
         );
     }
-    println!("({name}: {:.1} s)", t_start.elapsed().as_secs_f64());
     Ok(())
 }
 

@@ -5,8 +5,10 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use super::bad_input;
 use super::filter::{FilterOutput, OffsetPrior, ParticleConfig, WindowFix, run};
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::geometry::NearestIndex;
 use crate::gravity::{GravityConfig, estimate_up};
 use crate::metrics::mean_position_guess;
 use crate::positioning::floorplan::WalkableGrid;
@@ -49,14 +51,11 @@ pub fn trajectory_metrics(
 ) -> Result<TrajectoryMetrics> {
     let n = t_s.len();
     if pred.len() != n || truth.len() != n || covered.is_some_and(|c| c.len() != n) {
-        return Err(Error::data(
-            "",
-            format!(
-                "trajectory metrics: {n} times, {} predictions, {} truths",
-                pred.len(),
-                truth.len()
-            ),
-        ));
+        return Err(bad_input(format!(
+            "trajectory metrics: {n} times, {} predictions, {} truths",
+            pred.len(),
+            truth.len()
+        )));
     }
     let err: Vec<f64> = pred
         .iter()
@@ -195,8 +194,11 @@ pub struct Floor {
     pub map: MagMap,
     /// Training positions dilated by [`EvalConfig::walkable_radius_m`].
     pub walkable: WalkableGrid,
-    /// Training positions dilated by [`EvalConfig::cover_radius_m`] (0.25 m cells).
-    pub cover: WalkableGrid,
+    /// The training positions, for coverage ([`Floor::covered`]).
+    pub cover: NearestIndex,
+    /// A position is covered within this distance of a training position
+    /// ([`EvalConfig::cover_radius_m`]), m.
+    pub cover_radius_m: f64,
     /// Heading offset and step-length scale learned on the training traces.
     pub calibration: HeadingCalibration,
     /// All training positions.
@@ -225,14 +227,23 @@ impl Floor {
         let map = MagMap::build(&cfg.map, &pos, &vals, 2)?;
         let walkable =
             WalkableGrid::from_positions(&pos, cfg.walkable_cell_m, cfg.walkable_radius_m)?;
-        let cover = WalkableGrid::from_positions(&pos, 0.25, cfg.cover_radius_m)?;
         Ok(Floor {
             map,
             walkable,
-            cover,
+            cover: NearestIndex::new(&pos),
+            cover_radius_m: cfg.cover_radius_m,
             calibration,
             train_pos: pos,
         })
+    }
+
+    /// Whether each of `pos_m` lies within [`Floor::cover_radius_m`] of a training position
+    /// (exact nearest neighbour, [`NearestIndex::covers`]).
+    pub fn covered(&self, pos_m: &[[f64; 2]]) -> Vec<bool> {
+        pos_m
+            .iter()
+            .map(|&p| self.cover.covers(p, self.cover_radius_m))
+            .collect()
     }
 
     /// The filter settings of test trace number `k` (seed, calibration, start).
@@ -273,14 +284,11 @@ impl Floor {
         if let Some(f) = fixes
             && f.len() != test.len()
         {
-            return Err(Error::data(
-                "",
-                format!(
-                    "{} window-fix lists for {} test traces",
-                    f.len(),
-                    test.len()
-                ),
-            ));
+            return Err(bad_input(format!(
+                "{} window-fix lists for {} test traces",
+                f.len(),
+                test.len()
+            )));
         }
         let mut out = Vec::with_capacity(test.len());
         for (k, &i) in test.iter().enumerate() {
@@ -299,11 +307,7 @@ impl Floor {
                 &features[i].feats,
                 fixes.map(|f| f[k].as_slice()),
             )?;
-            let covered: Vec<bool> = t
-                .pos_m
-                .iter()
-                .map(|p| self.cover.is_walkable(p[0], p[1]))
-                .collect();
+            let covered = self.covered(&t.pos_m);
             let score = |pred: &[[f64; 2]]| {
                 trajectory_metrics(
                     &t.t_s,
@@ -349,23 +353,20 @@ fn check_indices(
     what: &str,
 ) -> Result<()> {
     if features.len() != traces.len() {
-        return Err(Error::data(
-            "",
-            format!(
-                "{} feature sets for {} traces",
-                features.len(),
-                traces.len()
-            ),
-        ));
+        return Err(bad_input(format!(
+            "{} feature sets for {} traces",
+            features.len(),
+            traces.len()
+        )));
     }
     if idx.is_empty() {
-        return Err(Error::data("", format!("no {what} traces")));
+        return Err(bad_input(format!("no {what} traces")));
     }
     if let Some(i) = idx.iter().find(|&&i| i >= traces.len()) {
-        return Err(Error::data(
-            "",
-            format!("{what} trace {i} out of {} traces", traces.len()),
-        ));
+        return Err(bad_input(format!(
+            "{what} trace {i} out of {} traces",
+            traces.len()
+        )));
     }
     Ok(())
 }

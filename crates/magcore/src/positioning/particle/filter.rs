@@ -5,6 +5,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use super::bad_input;
 use super::smoother::{Genealogy, interpolate_steps};
 use crate::error::{Error, Result};
 use crate::positioning::floorplan::WalkableGrid;
@@ -444,22 +445,16 @@ impl<'a> FixQueue<'a> {
 fn check_inputs(steps: &[Step], features: &[Vec<f64>], channels: usize) -> Result<()> {
     let n_samples = features.len();
     if features.iter().any(|f| f.len() != channels) {
-        return Err(Error::data(
-            "",
-            format!("features must have {channels} channels"),
-        ));
+        return Err(bad_input(format!("features must have {channels} channels")));
     }
     if let Some(s) = steps
         .iter()
         .find(|s| s.index >= n_samples || s.start_index > s.index)
     {
-        return Err(Error::data(
-            "",
-            format!(
-                "step at sample {} is outside the {n_samples} feature samples",
-                s.index
-            ),
-        ));
+        return Err(bad_input(format!(
+            "step at sample {} is outside the {n_samples} feature samples",
+            s.index
+        )));
     }
     Ok(())
 }

@@ -34,6 +34,13 @@ mod evaluation;
 mod filter;
 mod smoother;
 
+use crate::error::Error;
+
+/// An input error of the filter or the evaluation (no file to name: the inputs are values).
+fn bad_input(message: String) -> Error {
+    Error::data("", message)
+}
+
 pub use evaluation::{
     EvalConfig, EvalSummary, Evaluation, Floor, Localisation, TraceFeatures, TrajectoryMetrics,
     evaluate_traces, trajectory_metrics,
