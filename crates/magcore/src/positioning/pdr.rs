@@ -297,16 +297,18 @@ pub fn detect_steps(cfg: &PdrConfig, trace: &Trace) -> Result<Vec<Step>> {
         }
     }
     let max_gap = (cfg.max_step_interval_s * trace.rate_hz).round() as usize;
+    // The median gap between steps (rounded to a sample), for the start of a first step.
     let typical_gap = {
-        let mut gaps: Vec<usize> = peaks
+        let gaps: Vec<f64> = peaks
             .windows(2)
             .map(|w| w[1] - w[0])
             .filter(|&g| g <= max_gap)
+            .map(|g| g as f64)
             .collect();
-        gaps.sort_unstable();
-        gaps.get(gaps.len() / 2)
-            .copied()
-            .unwrap_or((trace.rate_hz / 1.8) as usize)
+        match crate::stats::median(&gaps) {
+            m if m.is_nan() => (trace.rate_hz / 1.8) as usize,
+            m => m.round() as usize,
+        }
     };
     let mut steps = Vec::with_capacity(peaks.len());
     let mut prev_heading: Option<f64> = None;
@@ -364,7 +366,7 @@ pub fn trace_offset(steps: &[Step], trace: &Trace) -> Option<(f64, f64, f64, f64
         let a = trace.pos_m.get(st.start_index)?;
         let b = trace.pos_m.get(st.index)?;
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let d = dx.hypot(dy);
+        let d = crate::geometry::distance(*b, *a);
         gt += d;
         pdr += st.length_m;
         if d < 0.2 {
