@@ -1,7 +1,7 @@
 //! Network input features: `raw` = (Mx, My, Mz) and the rotation-invariant `inv` = (Mn, Mg).
 //!
 //! The one feature kernel of the workspace: training ([`crate::pipeline`]), the magnetic map
-//! ([`crate::magmap`]), the particle filter and the streaming locator all compute their
+//! ([`crate::positioning::magmap`]), the particle filter and the streaming locator all compute their
 //! features here ([`inv`], [`raw`], [`compute_into`], [`decimate`] and, one sample at a
 //! time, [`StreamFeatures`]), so training and serving cannot drift apart.
 //!

@@ -362,7 +362,7 @@ pub fn map_features(trace: &Trace, up: &[Vector3<f64>]) -> Result<Vec<[f64; 2]>>
         .mag_ut
         .iter()
         .zip(up)
-        .map(|(m, u)| [m.norm(), m.dot(u)])
+        .map(|(m, u)| crate::features::inv(m, u))
         .collect())
 }
 
