@@ -16,7 +16,9 @@
 //!   column, and so is a file whose median |a| is outside 5..15 m/s² (g units, or gravity
 //!   removed) or whose median |m| is outside 1..1000 µT (G, T or nT).
 //! - The trace is resampled to [`ReadOptions::rate_hz`] and split at steps over
-//!   [`ReadOptions::max_gap_s`].
+//!   [`ReadOptions::max_gap_s`] (`<stem>-s<k>`, counted as `segments_split`); a segment
+//!   with fewer than [`ReadOptions::min_samples`] samples is dropped and counted as
+//!   `short_segments_dropped`, as in the other readers (`io::assemble`).
 //!
 //! Example file:
 //! ```text
@@ -39,9 +41,10 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
+use super::assemble::{self, Stream, Streams};
 use super::{DataSet, ReadOptions, ReadReport, has_ext, read_bytes, walk_files};
 use crate::error::{Error, Result};
-use crate::resample::{grid, interp_vec3, interp_xy, segments};
+use crate::resample::segments;
 use crate::trace::{Trace, TraceMeta};
 
 /// Units of the CSV format.
@@ -61,7 +64,6 @@ fn bound(name: &str) -> (f64, &'static str) {
     }
 }
 
-/// Median of the norms of `v` (0 when empty).
 /// Median vector norm (0 for no samples).
 fn median_norm(v: &[Vector3<f64>]) -> f64 {
     let n: Vec<f64> = v.iter().map(|x| x.norm()).collect();
@@ -80,229 +82,251 @@ pub fn parse_str(text: &str, path: &Path, opts: &ReadOptions) -> Result<DataSet>
         bytes: text.len() as u64,
         ..Default::default()
     };
-    let text = match text.strip_prefix('\u{feff}') {
+    let text = skip_byte_order_mark(text, path, &mut report);
+    let rows = Rows::parse(text, path)?;
+    if rows.dropped > 0 {
+        report.warn(format!(
+            "{}: dropped {} row(s) with a non-increasing time",
+            path.display(),
+            rows.dropped
+        ));
+        report.repair("non_increasing_timestamps_dropped", rows.dropped);
+    }
+    rows.check(path)?;
+    report.add_units(UNITS);
+    let traces = rows.to_traces(path, opts, &mut report)?;
+    Ok(DataSet { traces, report })
+}
+
+/// `text` without a leading byte-order mark (skipping one is warned about and counted).
+fn skip_byte_order_mark<'a>(text: &'a str, path: &Path, report: &mut ReadReport) -> &'a str {
+    match text.strip_prefix('\u{feff}') {
         Some(rest) => {
             report.warn(format!("{}: skipped a byte-order mark", path.display()));
             report.repair("byte_order_marks_skipped", 1);
             rest
         }
         None => text,
-    };
-    let mut cols: Option<Vec<String>> = None;
-    let mut idx = [0usize; 12]; // REQUIRED then GYRO
-    let mut has_gyro = false;
-    let mut t: Vec<f64> = Vec::new();
-    let (mut mag, mut acc, mut gyro, mut pos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut row: Vec<f64> = Vec::with_capacity(12);
-    let mut dropped = 0usize;
-    for (i, line) in text.split('\n').enumerate() {
-        let line_no = i as u64 + 1;
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
+    }
+}
+
+/// The header line: column names and where each of `REQUIRED` then `GYRO` stands.
+struct Header {
+    names: Vec<String>,
+    /// Column of `REQUIRED[k]` at `k`, then of `GYRO[k]` at `REQUIRED.len() + k`.
+    idx: [usize; 12],
+    has_gyro: bool,
+}
+
+impl Header {
+    /// Parses the header line `line_no` (rules of the module doc).
+    fn parse(line: &str, line_no: u64, path: &Path) -> Result<Header> {
+        let names: Vec<String> = line
+            .split(',')
+            .map(|s| s.trim().to_ascii_lowercase())
+            .collect();
+        for (c, n) in names.iter().enumerate() {
+            if !REQUIRED.contains(&n.as_str()) && !GYRO.contains(&n.as_str()) {
+                let expected = format!(
+                    "a header of t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y (column {} is unknown)",
+                    c + 1
+                );
+                return Err(Error::parse(path, line_no, expected, line));
+            }
+            if names[..c].contains(n) {
+                let expected = format!("each column once (column {} repeats {n})", c + 1);
+                return Err(Error::parse(path, line_no, expected, line));
+            }
         }
-        let Some(names) = &cols else {
-            let names: Vec<String> = line
-                .split(',')
-                .map(|s| s.trim().to_ascii_lowercase())
-                .collect();
-            for (c, n) in names.iter().enumerate() {
-                if !REQUIRED.contains(&n.as_str()) && !GYRO.contains(&n.as_str()) {
-                    return Err(Error::parse(
-                        path,
-                        line_no,
-                        format!(
-                            "a header of t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y (column {} is unknown)",
-                            c + 1
-                        ),
-                        line,
-                    ));
+        let mut idx = [0usize; 12];
+        for (k, want) in REQUIRED.iter().chain(GYRO.iter()).enumerate() {
+            match names.iter().position(|n| n == want) {
+                Some(p) => idx[k] = p,
+                None if k < REQUIRED.len() => {
+                    let expected = format!("a header with column {want}");
+                    return Err(Error::parse(path, line_no, expected, line));
                 }
-                if names[..c].contains(n) {
-                    return Err(Error::parse(
-                        path,
-                        line_no,
-                        format!("each column once (column {} repeats {n})", c + 1),
-                        line,
-                    ));
-                }
+                None => {}
             }
-            for (k, want) in REQUIRED.iter().chain(GYRO.iter()).enumerate() {
-                match names.iter().position(|n| n == want) {
-                    Some(p) => idx[k] = p,
-                    None if k < REQUIRED.len() => {
-                        return Err(Error::parse(
-                            path,
-                            line_no,
-                            format!("a header with column {want}"),
-                            line,
-                        ));
-                    }
-                    None => {}
-                }
-            }
-            let n_gyro = GYRO
-                .iter()
-                .filter(|g| names.iter().any(|n| n == *g))
-                .count();
-            if n_gyro != 0 && n_gyro != 3 {
-                return Err(Error::parse(path, line_no, "all of gx,gy,gz or none", line));
-            }
-            has_gyro = n_gyro == 3;
-            cols = Some(names);
-            continue;
-        };
+        }
+        let n_gyro = GYRO
+            .iter()
+            .filter(|g| names.iter().any(|n| n == *g))
+            .count();
+        if n_gyro != 0 && n_gyro != 3 {
+            return Err(Error::parse(path, line_no, "all of gx,gy,gz or none", line));
+        }
+        Ok(Header {
+            names,
+            idx,
+            has_gyro: n_gyro == 3,
+        })
+    }
+
+    /// Parses data line `line_no` into `row`: one plausible number per column.
+    fn parse_row(&self, line: &str, line_no: u64, path: &Path, row: &mut Vec<f64>) -> Result<()> {
         row.clear();
         for (c, field) in line.split(',').enumerate() {
             let field = field.trim();
-            let name = names.get(c).map_or("extra", String::as_str);
+            let name = self.names.get(c).map_or("extra", String::as_str);
             match field.parse::<f64>() {
                 Ok(v) if v.is_finite() => {
                     let (max, unit) = bound(name);
                     if v.abs() > max {
-                        return Err(Error::parse(
-                            path,
-                            line_no,
-                            format!(
-                                "a value of at most {max:e} {unit} in column {} ({name})",
-                                c + 1
-                            ),
-                            field,
-                        ));
+                        let expected = format!(
+                            "a value of at most {max:e} {unit} in column {} ({name})",
+                            c + 1
+                        );
+                        return Err(Error::parse(path, line_no, expected, field));
                     }
                     row.push(v);
                 }
                 _ => {
-                    return Err(Error::parse(
-                        path,
-                        line_no,
-                        format!("a number in column {} ({name})", c + 1),
-                        field,
-                    ));
+                    let expected = format!("a number in column {} ({name})", c + 1);
+                    return Err(Error::parse(path, line_no, expected, field));
                 }
             }
         }
-        if row.len() != names.len() {
-            return Err(Error::parse(
+        if row.len() != self.names.len() {
+            let expected = format!("{} comma-separated numbers", self.names.len());
+            return Err(Error::parse(path, line_no, expected, line));
+        }
+        Ok(())
+    }
+}
+
+/// The data rows in file order, rows whose time does not increase left out.
+#[derive(Default)]
+struct Rows {
+    t_s: Vec<f64>,
+    mag_ut: Vec<Vector3<f64>>,
+    acc_ms2: Vec<Vector3<f64>>,
+    /// Empty without gyroscope columns.
+    gyro_rads: Vec<Vector3<f64>>,
+    pos_m: Vec<[f64; 2]>,
+    has_gyro: bool,
+    /// Rows left out for a non-increasing time.
+    dropped: usize,
+}
+
+impl Rows {
+    /// Reads the header and every data row of `text`.
+    fn parse(text: &str, path: &Path) -> Result<Rows> {
+        let mut header: Option<Header> = None;
+        let mut rows = Rows::default();
+        let mut row: Vec<f64> = Vec::with_capacity(12);
+        for (i, line) in text.split('\n').enumerate() {
+            let line_no = i as u64 + 1;
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let Some(h) = &header else {
+                let h = Header::parse(line, line_no, path)?;
+                rows.has_gyro = h.has_gyro;
+                header = Some(h);
+                continue;
+            };
+            h.parse_row(line, line_no, path, &mut row)?;
+            rows.push(&row, h);
+        }
+        if header.is_none() {
+            return Err(Error::data(
                 path,
-                line_no,
-                format!("{} comma-separated numbers", names.len()),
-                line,
+                "no header line t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y",
             ));
         }
-        let v = |k: usize| row[idx[k]];
-        if t.last().is_some_and(|&last| v(0) <= last) {
-            dropped += 1;
-            continue;
+        Ok(rows)
+    }
+
+    /// Appends one parsed row, or counts it when its time does not increase.
+    fn push(&mut self, row: &[f64], h: &Header) {
+        let v = |k: usize| row[h.idx[k]];
+        if self.t_s.last().is_some_and(|&last| v(0) <= last) {
+            self.dropped += 1;
+            return;
         }
-        t.push(v(0));
-        mag.push(Vector3::new(v(1), v(2), v(3)));
-        acc.push(Vector3::new(v(4), v(5), v(6)));
-        pos.push([v(7), v(8)]);
-        if has_gyro {
-            gyro.push(Vector3::new(v(9), v(10), v(11)));
+        self.t_s.push(v(0));
+        self.mag_ut.push(Vector3::new(v(1), v(2), v(3)));
+        self.acc_ms2.push(Vector3::new(v(4), v(5), v(6)));
+        self.pos_m.push([v(7), v(8)]);
+        if h.has_gyro {
+            self.gyro_rads.push(Vector3::new(v(9), v(10), v(11)));
         }
     }
-    if cols.is_none() {
-        return Err(Error::data(
-            path,
-            "no header line t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y",
-        ));
+
+    /// At least two rows, accelerometer and magnetometer in the documented units.
+    fn check(&self, path: &Path) -> Result<()> {
+        if self.t_s.len() < 2 {
+            return Err(Error::data(
+                path,
+                format!("needs at least 2 data rows, found {}", self.t_s.len()),
+            ));
+        }
+        let a = median_norm(&self.acc_ms2);
+        if !(5.0..=15.0).contains(&a) {
+            return Err(Error::data(
+                path,
+                format!(
+                    "median |a| = {a:.3} m/s² is outside 5..15: ax,ay,az must be m/s² with gravity included (about 9.81 at rest), not g or gravity-free"
+                ),
+            ));
+        }
+        let m = median_norm(&self.mag_ut);
+        if !(1.0..=1000.0).contains(&m) {
+            return Err(Error::data(
+                path,
+                format!(
+                    "median |m| = {m:.3e} µT is outside 1..1000: mx,my,mz must be µT (not G, T or nT)"
+                ),
+            ));
+        }
+        Ok(())
     }
-    if dropped > 0 {
-        report.warn(format!(
-            "{}: dropped {dropped} row(s) with a non-increasing time",
-            path.display()
-        ));
-        report.repair("non_increasing_timestamps_dropped", dropped);
-    }
-    if t.len() < 2 {
-        return Err(Error::data(
-            path,
-            format!("needs at least 2 data rows, found {}", t.len()),
-        ));
-    }
-    let a = median_norm(&acc);
-    if !(5.0..=15.0).contains(&a) {
-        return Err(Error::data(
-            path,
-            format!(
-                "median |a| = {a:.3} m/s² is outside 5..15: ax,ay,az must be m/s² with gravity included (about 9.81 at rest), not g or gravity-free"
-            ),
-        ));
-    }
-    let m = median_norm(&mag);
-    if !(1.0..=1000.0).contains(&m) {
-        return Err(Error::data(
-            path,
-            format!(
-                "median |m| = {m:.3e} µT is outside 1..1000: mx,my,mz must be µT (not G, T or nT)"
-            ),
-        ));
-    }
-    report.add_units(UNITS);
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let building = path
-        .parent()
-        .and_then(|p| p.file_name())
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "unknown".into());
-    let grids: Vec<Vec<f64>> = segments(&[&t], opts.max_gap_s)
-        .iter()
-        .map(|s| grid(*s, opts.rate_hz))
-        .filter(|g| g.len() >= opts.min_samples.max(1))
-        .collect();
-    if grids.is_empty() {
-        report.warn(format!(
-            "{}: no stretch without gaps over {} s holds {} samples",
-            path.display(),
-            opts.max_gap_s,
-            opts.min_samples
-        ));
-    }
-    if grids.len() > 1 {
-        report.warn(format!(
-            "{}: split into {} segments at gaps over {} s",
-            path.display(),
-            grids.len(),
-            opts.max_gap_s
-        ));
-        report.repair("segments_split", grids.len() - 1);
-    }
-    let split = grids.len() > 1;
-    let mut traces = Vec::with_capacity(grids.len());
-    for (k, g) in grids.iter().enumerate() {
-        let g0 = g[0];
-        let trace = Trace {
-            meta: TraceMeta {
-                dataset: "csv".into(),
-                building: building.clone(),
-                trial: if split {
-                    format!("{stem}-s{}", k + 1)
-                } else {
-                    stem.clone()
-                },
-                platform: "unknown".into(),
-                source: path.display().to_string(),
-                units: UNITS.into(),
-                ..Default::default()
-            },
-            rate_hz: opts.rate_hz,
-            t_s: g.iter().map(|x| x - g0).collect(),
-            mag_ut: interp_vec3(&t, &mag, g),
-            acc_ms2: interp_vec3(&t, &acc, g),
-            gyro_rads: has_gyro.then(|| interp_vec3(&t, &gyro, g)),
-            pos_m: interp_xy(&t, &pos, g),
+
+    /// The resampled traces, one per gap-free segment ([`super::assemble`]).
+    fn to_traces(
+        &self,
+        path: &Path,
+        opts: &ReadOptions,
+        report: &mut ReadReport,
+    ) -> Result<Vec<Trace>> {
+        let name = |p: Option<&std::ffi::OsStr>| p.map(|s| s.to_string_lossy().into_owned());
+        let meta = TraceMeta {
+            dataset: "csv".into(),
+            building: name(path.parent().and_then(|p| p.file_name()))
+                .unwrap_or_else(|| "unknown".into()),
+            trial: name(path.file_stem()).unwrap_or_default(),
+            platform: "unknown".into(),
+            source: path.display().to_string(),
+            units: UNITS.into(),
+            ..Default::default()
+        };
+        let label = path.display().to_string();
+        let clocks = assemble::clocks(
+            &segments(&[&self.t_s], opts.max_gap_s),
+            opts,
+            &label,
+            report,
+        );
+        if clocks.is_empty() {
+            report.warn(format!(
+                "{label}: no stretch without gaps over {} s holds {} samples",
+                opts.max_gap_s, opts.min_samples
+            ));
+        }
+        let streams = Streams {
+            mag_ut: Stream::new(&self.t_s, &self.mag_ut),
+            acc_ms2: Stream::new(&self.t_s, &self.acc_ms2),
+            gyro_rads: self
+                .has_gyro
+                .then(|| Stream::new(&self.t_s, &self.gyro_rads)),
+            pos_m: Stream::new(&self.t_s, &self.pos_m),
             z_m: None,
             world_from_device: None,
         };
-        trace.validate()?;
-        traces.push(trace);
+        assemble::assemble(&clocks, &meta, None, &streams, opts.rate_hz)
     }
-    Ok(DataSet { traces, report })
 }
 
 /// Reads a CSV file, or every `.csv` file below a directory (sorted by path).

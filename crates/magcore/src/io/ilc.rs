@@ -22,11 +22,13 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
+use super::assemble::{self, Stream, Streams};
 use super::{
-    DataSet, ReadOptions, ReadReport, TrialReport, count_gaps, has_ext, read_bytes, walk_files,
+    DataSet, ReadOptions, ReadReport, TrialReport, count_gaps, has_ext, median_rates_hz,
+    read_bytes, walk_files,
 };
 use crate::error::{Error, Result};
-use crate::resample::{grid, interp_quat, interp_vec3, interp_xy, segments};
+use crate::resample::{Segment, segments};
 use crate::trace::{Trace, TraceMeta};
 
 /// Units of every ILC trace, as written into [`TraceMeta::units`] (before the raw rate).
@@ -303,11 +305,7 @@ pub fn parse_raw(bytes: &[u8], path: &Path) -> Result<RawTrace> {
             Kind::Waypoint => raw.waypoints.push((ts, [vals[0], vals[1]])),
         }
     }
-    sort_stream(&mut raw.acc);
-    sort_stream(&mut raw.mag);
-    sort_stream(&mut raw.gyro);
-    sort_stream(&mut raw.rotvec);
-    sort_stream(&mut raw.waypoints);
+    raw.sort();
     Ok(raw)
 }
 
@@ -380,11 +378,7 @@ pub fn to_traces(
     opts: &ReadOptions,
     report: &mut ReadReport,
 ) -> Result<Vec<Trace>> {
-    sort_stream(&mut raw.acc);
-    sort_stream(&mut raw.mag);
-    sort_stream(&mut raw.gyro);
-    sort_stream(&mut raw.rotvec);
-    sort_stream(&mut raw.waypoints);
+    raw.sort();
     let raw_rate = raw_mag_rate_hz(&raw);
     if raw.waypoints.len() < 2 {
         return Err(Error::data(
@@ -393,176 +387,224 @@ pub fn to_traces(
         ));
     }
     let gt_path_m = waypoint_path_m(&raw);
-    let mut dropped = 0;
-    dropped += drop_repeated(&mut raw.acc);
-    dropped += drop_repeated(&mut raw.mag);
-    dropped += drop_repeated(&mut raw.gyro);
-    dropped += drop_repeated(&mut raw.rotvec);
-    dropped += drop_repeated(&mut raw.waypoints);
-    if dropped > 0 {
-        report.warn(format!(
-            "{}: dropped {dropped} rows with a repeated timestamp",
-            path.display()
-        ));
-        report.repair("non_increasing_timestamps_dropped", dropped);
-    }
-    if raw.mag.is_empty() {
-        return Err(Error::data(path, "no TYPE_MAGNETIC_FIELD rows"));
-    }
-    if raw.acc.is_empty() {
-        return Err(Error::data(path, "no TYPE_ACCELEROMETER rows"));
-    }
-    let (wp0, wp1) = match (raw.waypoints.first(), raw.waypoints.last()) {
-        (Some(a), Some(b)) => (a.0, b.0),
-        _ => return Err(Error::data(path, "needs 2 TYPE_WAYPOINT rows")),
-    };
-    let base = wp0;
-    let span_s = (wp1 - wp0) as f64 * 1e-3;
-    let (acc_t, acc_v) = secs(&raw.acc, base);
-    let (mag_t, mag_v) = secs(&raw.mag, base);
-    let (gyro_t, gyro_v) = secs(&raw.gyro, base);
-    let (rot_t, rot_xyz) = secs(&raw.rotvec, base);
-    let rot_q: Vec<UnitQuaternion<f64>> = rot_xyz
-        .iter()
-        .map(|v| {
-            let w = (1.0 - v.norm_squared()).max(0.0).sqrt();
-            UnitQuaternion::from_quaternion(Quaternion::new(w, v.x, v.y, v.z))
-        })
-        .collect();
-    let wp_t: Vec<f64> = raw
-        .waypoints
-        .iter()
-        .map(|r| (r.0 - base) as f64 * 1e-3)
-        .collect();
-    let wp_xy: Vec<[f64; 2]> = raw.waypoints.iter().map(|r| r.1).collect();
-
-    let mut streams: Vec<&[f64]> = vec![&acc_t, &mag_t];
-    if !gyro_t.is_empty() {
-        streams.push(&gyro_t);
-    }
-    if !rot_t.is_empty() {
-        streams.push(&rot_t);
-    }
-    let segs: Vec<_> = segments(&streams, opts.max_gap_s)
-        .into_iter()
-        .filter_map(|s| s.clip(0.0, span_s))
-        .collect();
-    let (site, floor_dir) = site_floor_from_path(path);
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let units = match raw_rate {
-        Some(r) => format!("{UNITS} raw_mag_hz={r}"),
-        None => UNITS.to_string(),
-    };
+    raw.drop_repeated(path, report);
+    let streams = Clocked::new(&raw, path)?;
+    let meta = trace_meta(&raw.header, path, raw_rate, streams.span_s, gt_path_m);
     report.add_units(UNITS);
-    let h = &raw.header;
+    let label = path.display().to_string();
+    let clocks = assemble::clocks(&streams.segments(opts), opts, &label, report);
+    if clocks.is_empty() {
+        report.warn(format!(
+            "{label}: no usable samples between the first and last waypoint"
+        ));
+        return Ok(Vec::new());
+    }
+    report
+        .trials
+        .push(streams.trial_report(&meta, raw_rate, opts, clocks.len()));
+    assemble::assemble(
+        &clocks,
+        &meta,
+        Some(streams.base_ms as f64 * 1e-3),
+        &streams.streams(),
+        opts.rate_hz,
+    )
+}
+
+impl RawTrace {
+    /// Sorts every stream by time (stable).
+    fn sort(&mut self) {
+        sort_stream(&mut self.acc);
+        sort_stream(&mut self.mag);
+        sort_stream(&mut self.gyro);
+        sort_stream(&mut self.rotvec);
+        sort_stream(&mut self.waypoints);
+    }
+
+    /// Drops the rows that repeat their stream's previous timestamp (warned about and
+    /// counted as `non_increasing_timestamps_dropped`); the streams are sorted.
+    fn drop_repeated(&mut self, path: &Path, report: &mut ReadReport) {
+        let dropped = drop_repeated(&mut self.acc)
+            + drop_repeated(&mut self.mag)
+            + drop_repeated(&mut self.gyro)
+            + drop_repeated(&mut self.rotvec)
+            + drop_repeated(&mut self.waypoints);
+        if dropped > 0 {
+            report.warn(format!(
+                "{}: dropped {dropped} rows with a repeated timestamp",
+                path.display()
+            ));
+            report.repair("non_increasing_timestamps_dropped", dropped);
+        }
+    }
+}
+
+/// The metadata shared by a trace file's traces (trial unsplit, no `t0_unix_s`).
+fn trace_meta(
+    h: &IlcHeader,
+    path: &Path,
+    raw_rate: Option<f64>,
+    span_s: f64,
+    gt_path_m: f64,
+) -> TraceMeta {
+    let (site, floor_dir) = site_floor_from_path(path);
     let device = match (&h.brand, &h.model) {
         (Some(b), Some(m)) => Some(format!("{b} {m}")),
         (Some(b), None) => Some(b.clone()),
         (None, Some(m)) => Some(m.clone()),
         _ => None,
     };
-    let mut grids: Vec<Vec<f64>> = Vec::new();
-    for s in &segs {
-        let g = grid(*s, opts.rate_hz);
-        if g.len() < opts.min_samples.max(1) {
-            report.warn(format!(
-                "{}: dropped a {:.3} s segment (fewer than {} samples)",
-                path.display(),
-                s.duration_s(),
-                opts.min_samples
-            ));
-            report.repair("short_segments_dropped", 1);
-            continue;
-        }
-        grids.push(g);
-    }
-    if grids.is_empty() {
-        report.warn(format!(
-            "{}: no usable samples between the first and last waypoint",
-            path.display()
-        ));
-        return Ok(Vec::new());
-    }
-    if grids.len() > 1 {
-        report.warn(format!(
-            "{}: split into {} segments at gaps over {} s",
-            path.display(),
-            grids.len(),
-            opts.max_gap_s
-        ));
-        report.repair("segments_split", grids.len() - 1);
-    }
-    let mut rates_hz = std::collections::BTreeMap::new();
-    if let Some(r) = raw_rate {
-        rates_hz.insert("mag".to_string(), r);
-    }
-    for (name, t) in [("acc", &acc_t), ("gyro", &gyro_t), ("rotvec", &rot_t)] {
-        if let Some(r) = crate::resample::median_rate_hz(t) {
-            rates_hz.insert(name.to_string(), r);
-        }
-    }
-    report.trials.push(TrialReport {
-        source: path.display().to_string(),
+    TraceMeta {
+        dataset: "ilc20".into(),
         building: site
-            .clone()
             .or_else(|| h.site_id.clone())
             .unwrap_or_else(|| "unknown".into()),
-        floor: h.floor_name.clone().or_else(|| floor_dir.clone()),
+        floor: h.floor_name.clone().or(floor_dir),
+        trial: path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         platform: "handheld".into(),
+        device,
         live_loads: None,
-        trial: stem.clone(),
-        duration_s: span_s,
-        path_m: gt_path_m,
-        rates_hz,
-        gaps: [&acc_t, &mag_t, &gyro_t, &rot_t]
-            .iter()
-            .map(|t| count_gaps(t, opts.max_gap_s))
-            .sum(),
-        segments: grids.len(),
-    });
-    let split = grids.len() > 1;
-    let mut out = Vec::with_capacity(grids.len());
-    for (k, g) in grids.iter().enumerate() {
-        let g0 = g[0];
-        let meta = TraceMeta {
-            dataset: "ilc20".into(),
-            building: site
-                .clone()
-                .or_else(|| h.site_id.clone())
-                .unwrap_or_else(|| "unknown".into()),
-            floor: h.floor_name.clone().or_else(|| floor_dir.clone()),
-            trial: if split {
-                format!("{stem}-s{}", k + 1)
-            } else {
-                stem.clone()
-            },
-            platform: "handheld".into(),
-            device: device.clone(),
-            live_loads: None,
-            source: path.display().to_string(),
-            units: units.clone(),
-            t0_unix_s: Some(base as f64 * 1e-3 + g0),
-            gt_span_s: (!split).then_some(span_s),
-            gt_path_m: (!split).then_some(gt_path_m),
-        };
-        let trace = Trace {
-            meta,
-            rate_hz: opts.rate_hz,
-            t_s: g.iter().map(|t| t - g0).collect(),
-            mag_ut: interp_vec3(&mag_t, &mag_v, g),
-            acc_ms2: interp_vec3(&acc_t, &acc_v, g),
-            gyro_rads: (!gyro_t.is_empty()).then(|| interp_vec3(&gyro_t, &gyro_v, g)),
-            pos_m: interp_xy(&wp_t, &wp_xy, g),
-            z_m: None,
-            world_from_device: (!rot_t.is_empty()).then(|| interp_quat(&rot_t, &rot_q, g)),
-        };
-        trace.validate()?;
-        out.push(trace);
+        source: path.display().to_string(),
+        units: match raw_rate {
+            Some(r) => format!("{UNITS} raw_mag_hz={r}"),
+            None => UNITS.to_string(),
+        },
+        t0_unix_s: None,
+        gt_span_s: Some(span_s),
+        gt_path_m: Some(gt_path_m),
     }
-    Ok(out)
+}
+
+/// A trace file's streams in seconds from the first waypoint.
+struct Clocked {
+    /// The first waypoint's timestamp, Unix ms: the origin of every time below.
+    base_ms: i64,
+    /// First to last waypoint, seconds.
+    span_s: f64,
+    acc_t: Vec<f64>,
+    acc_v: Vec<Vector3<f64>>,
+    mag_t: Vec<f64>,
+    mag_v: Vec<Vector3<f64>>,
+    /// Empty without `TYPE_GYROSCOPE` rows.
+    gyro_t: Vec<f64>,
+    gyro_v: Vec<Vector3<f64>>,
+    /// Empty without `TYPE_ROTATION_VECTOR` rows.
+    rot_t: Vec<f64>,
+    rot_q: Vec<UnitQuaternion<f64>>,
+    wp_t: Vec<f64>,
+    wp_xy: Vec<[f64; 2]>,
+}
+
+impl Clocked {
+    /// Converts the sorted, de-duplicated streams; the magnetometer, the accelerometer and
+    /// two waypoints are required.
+    fn new(raw: &RawTrace, path: &Path) -> Result<Clocked> {
+        if raw.mag.is_empty() {
+            return Err(Error::data(path, "no TYPE_MAGNETIC_FIELD rows"));
+        }
+        if raw.acc.is_empty() {
+            return Err(Error::data(path, "no TYPE_ACCELEROMETER rows"));
+        }
+        let (wp0, wp1) = match (raw.waypoints.first(), raw.waypoints.last()) {
+            (Some(a), Some(b)) => (a.0, b.0),
+            _ => return Err(Error::data(path, "needs 2 TYPE_WAYPOINT rows")),
+        };
+        let base = wp0;
+        let (acc_t, acc_v) = secs(&raw.acc, base);
+        let (mag_t, mag_v) = secs(&raw.mag, base);
+        let (gyro_t, gyro_v) = secs(&raw.gyro, base);
+        let (rot_t, rot_xyz) = secs(&raw.rotvec, base);
+        let rot_q = rot_xyz
+            .iter()
+            .map(|v| {
+                let w = (1.0 - v.norm_squared()).max(0.0).sqrt();
+                UnitQuaternion::from_quaternion(Quaternion::new(w, v.x, v.y, v.z))
+            })
+            .collect();
+        Ok(Clocked {
+            base_ms: base,
+            span_s: (wp1 - wp0) as f64 * 1e-3,
+            acc_t,
+            acc_v,
+            mag_t,
+            mag_v,
+            gyro_t,
+            gyro_v,
+            rot_t,
+            rot_q,
+            wp_t: raw
+                .waypoints
+                .iter()
+                .map(|r| (r.0 - base) as f64 * 1e-3)
+                .collect(),
+            wp_xy: raw.waypoints.iter().map(|r| r.1).collect(),
+        })
+    }
+
+    /// The gap-free overlap of the sensor streams inside the waypoint span.
+    fn segments(&self, opts: &ReadOptions) -> Vec<Segment> {
+        let mut streams: Vec<&[f64]> = vec![&self.acc_t, &self.mag_t];
+        if !self.gyro_t.is_empty() {
+            streams.push(&self.gyro_t);
+        }
+        if !self.rot_t.is_empty() {
+            streams.push(&self.rot_t);
+        }
+        segments(&streams, opts.max_gap_s)
+            .into_iter()
+            .filter_map(|s| s.clip(0.0, self.span_s))
+            .collect()
+    }
+
+    /// The file's row of [`ReadReport::trials`].
+    fn trial_report(
+        &self,
+        meta: &TraceMeta,
+        raw_rate: Option<f64>,
+        opts: &ReadOptions,
+        segments: usize,
+    ) -> TrialReport {
+        let mut rates_hz = median_rates_hz(&[
+            ("acc", &self.acc_t),
+            ("gyro", &self.gyro_t),
+            ("rotvec", &self.rot_t),
+        ]);
+        if let Some(r) = raw_rate {
+            rates_hz.insert("mag".to_string(), r);
+        }
+        TrialReport {
+            source: meta.source.clone(),
+            building: meta.building.clone(),
+            floor: meta.floor.clone(),
+            platform: meta.platform.clone(),
+            live_loads: None,
+            trial: meta.trial.clone(),
+            duration_s: self.span_s,
+            path_m: meta.gt_path_m.unwrap_or_default(),
+            rates_hz,
+            gaps: count_gaps(
+                &[&self.acc_t, &self.mag_t, &self.gyro_t, &self.rot_t],
+                opts.max_gap_s,
+            ),
+            segments,
+        }
+    }
+
+    /// The streams [`assemble::assemble`] samples.
+    fn streams(&self) -> Streams<'_> {
+        Streams {
+            mag_ut: Stream::new(&self.mag_t, &self.mag_v),
+            acc_ms2: Stream::new(&self.acc_t, &self.acc_v),
+            gyro_rads: (!self.gyro_t.is_empty()).then(|| Stream::new(&self.gyro_t, &self.gyro_v)),
+            pos_m: Stream::new(&self.wp_t, &self.wp_xy),
+            z_m: None,
+            world_from_device: (!self.rot_t.is_empty())
+                .then(|| Stream::new(&self.rot_t, &self.rot_q)),
+        }
+    }
 }
 
 /// Parses one trace file held in memory; `path` is used for messages and metadata.

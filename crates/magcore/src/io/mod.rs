@@ -5,7 +5,10 @@
 //! [`ReadOptions::format`]) and returns a [`DataSet`]: the traces plus a [`ReadReport`] of
 //! warnings, repairs (rows dropped, headers skipped, ...) and the units found. Each format
 //! module also parses from memory (`magpie::parse_stream`, `ilc::parse_bytes`,
-//! `csv::parse_str`), which is what the fuzz tests call.
+//! `csv::parse_str`), which is what the fuzz tests call. All three turn their gap-free
+//! segments into traces the same way (the crate-private `assemble` module: one clock per
+//! segment, short segments dropped and counted as `short_segments_dropped`, a split counted
+//! as `segments_split` and named `<trial>-s<k>`).
 //!
 //! ```no_run
 //! use magcore::io::{read, ReadOptions};
@@ -24,6 +27,7 @@ use crate::error::{Error, Result};
 use crate::resample::DEFAULT_MAX_GAP_S;
 use crate::trace::{DEFAULT_RATE_HZ, Trace};
 
+mod assemble;
 pub mod csv;
 pub mod ilc;
 pub mod magpie;
@@ -206,9 +210,23 @@ pub struct TrialReport {
     pub segments: usize,
 }
 
-/// Number of steps longer than `max_gap_s` in a time list.
-pub(crate) fn count_gaps(t_s: &[f64], max_gap_s: f64) -> usize {
-    t_s.windows(2).filter(|w| w[1] - w[0] > max_gap_s).count()
+/// Number of steps longer than `max_gap_s` over all the time lists ([`TrialReport::gaps`]).
+pub(crate) fn count_gaps(streams: &[&[f64]], max_gap_s: f64) -> usize {
+    streams
+        .iter()
+        .map(|t_s| t_s.windows(2).filter(|w| w[1] - w[0] > max_gap_s).count())
+        .sum()
+}
+
+/// Median rate per named stream ([`TrialReport::rates_hz`]); streams too short for a rate
+/// are left out.
+pub(crate) fn median_rates_hz(streams: &[(&str, &[f64])]) -> BTreeMap<String, f64> {
+    streams
+        .iter()
+        .filter_map(|(name, t_s)| {
+            crate::resample::median_rate_hz(t_s).map(|r| (name.to_string(), r))
+        })
+        .collect()
 }
 
 /// Traces read from one path, with the report of the reading.
@@ -318,12 +336,12 @@ pub(crate) fn walk_files(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Reads a whole file.
 /// Largest input file the readers load (2 GiB). Parsing holds the text and its streams in
 /// memory (about 3x the file size at the peak), so a larger recording is rejected with a
 /// message instead of risking an out-of-memory crash: split it into several files.
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
 
+/// Reads a whole file of at most [`MAX_FILE_BYTES`].
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     let len = std::fs::metadata(path)
         .map_err(|e| Error::io(path, e))?

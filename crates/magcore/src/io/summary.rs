@@ -80,8 +80,6 @@ fn rate(t: &Trace) -> f64 {
     raw_rate_hz(&t.meta).unwrap_or(t.rate_hz)
 }
 
-/// Median (mean of the two middle values for an even count); NaN when empty.
-
 /// Summarises traces overall and per (building, floor).
 ///
 /// ```
