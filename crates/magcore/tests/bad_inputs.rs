@@ -197,6 +197,20 @@ fn csv_cases() -> Vec<Case> {
         .filter(|(i, _)| !(52..102).contains(i)) // rows 1.00 s .. 1.98 s
         .map(|(_, l)| l)
         .collect();
+    // the same gap with two rows 10 ms apart left inside it (1.50 s and 1.52 s moved to 1.51 s):
+    // a segment shorter than two samples at 50 Hz
+    let short_island: Vec<String> = lines(&ok)
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| !(52..102).contains(i) || (76..78).contains(i))
+        .map(|(i, l)| {
+            if i == 77 {
+                l.replacen("1.52", "1.51", 1)
+            } else {
+                l
+            }
+        })
+        .collect();
     vec![
         csv_case("csv_empty_file", "", err(&[CSV, "no header line t,mx"])),
         csv_case(
@@ -262,6 +276,15 @@ fn csv_cases() -> Vec<Case> {
             "csv_gap_splits_the_trace",
             join(&no_gap),
             repaired(&[("segments_split", 1)], 1, 2),
+        ),
+        csv_case(
+            "csv_short_segment_between_gaps_is_dropped",
+            join(&short_island),
+            repaired(
+                &[("segments_split", 1), ("short_segments_dropped", 1)],
+                2,
+                2,
+            ),
         ),
         csv_case(
             "csv_no_accelerometer",
