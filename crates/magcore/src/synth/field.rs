@@ -265,127 +265,168 @@ fn uniform(rng: &mut SimRng, r: [f64; 2]) -> f64 {
     r[0] + (r[1] - r[0]) * rng.random::<f64>()
 }
 
+/// The random harmonic features of both scales (coarse σ jittered per seed), each scale
+/// calibrated along the corridors when [`FieldParams::calibrate_sigma`] is set.
+fn harmonic_features(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Vec<Feature> {
+    let b0 = Vector3::from(params.b0_enu_ut);
+    let b0n = b0.norm().max(1e-9);
+    // Inclination: sin I = -Bz/|B| (down component over total).
+    let sin_i = (-b0.z / b0n).clamp(-1.0, 1.0);
+    let f_i = (1.0 - sin_i * sin_i) / 4.0 + sin_i * sin_i / 2.0;
+    let l_building = building.footprint_m[0].max(building.footprint_m[1]);
+    let k_min = 2.0 * std::f64::consts::PI / l_building;
+    let jitter = (2.0 * rng.random::<f64>() - 1.0) * params.sigma_jitter_ut;
+    let mut features = Vec::new();
+    for (scale, sigma) in [
+        (&params.coarse, params.coarse.sigma_ut + jitter),
+        (&params.fine, params.fine.sigma_ut),
+    ] {
+        let n = scale.count;
+        if n == 0 {
+            continue;
+        }
+        let first = features.len();
+        let mut made = 0;
+        while made < n {
+            let kx = gauss(rng) / scale.length_m;
+            let ky = gauss(rng) / scale.length_m;
+            let kappa = kx.hypot(ky);
+            if kappa < k_min {
+                continue;
+            }
+            let phase = rng.random::<f64>() * std::f64::consts::TAU;
+            let ceiling = rng.random::<f64>() < params.ceiling_fraction;
+            let a = sigma / (kappa * (n as f64 * f_i).sqrt());
+            let (decay, sz) = if ceiling {
+                (kappa, -1.0)
+            } else {
+                (-kappa, 1.0)
+            };
+            features.push(Feature {
+                kx,
+                ky,
+                decay,
+                phase,
+                ax: a * kx,
+                ay: a * ky,
+                az: sz * a * kappa,
+                a,
+            });
+            made += 1;
+        }
+        if params.calibrate_sigma {
+            calibrate(
+                &mut features[first..],
+                sigma,
+                building,
+                b0 / b0n,
+                params.z_ref_m,
+            );
+        }
+    }
+    features
+}
+
+/// Each steel column as a vertical chain of [`FieldParams::column_segments`] dipoles: a
+/// log-normal induced moment pointing down, shared by the chain, plus a remanent moment per
+/// segment.
+fn column_dipoles(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Vec<Dipole> {
+    let mut dipoles = Vec::new();
+    let ns = params.column_segments;
+    let dz = params.ceiling_m / ns as f64;
+    for c in &building.columns {
+        let m_ind = params.column_moment_am2 * (params.column_moment_log_sigma * gauss(rng)).exp();
+        for s in 0..ns {
+            let z = (s as f64 + 0.5) * dz;
+            let rem = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.column_remanent_am2;
+            dipoles.push(Dipole {
+                pos: Vector3::new(c[0], c[1], z),
+                moment: Vector3::new(0.0, 0.0, -m_ind / ns as f64) + rem,
+            });
+        }
+    }
+    dipoles
+}
+
+/// `k` dipoles sharing a total moment drawn from `range` (A·m², pointing mostly down),
+/// scattered by `spread` metres around `at`, at heights drawn from `z` (elevators, stairs,
+/// radiators).
+fn cluster(
+    rng: &mut SimRng,
+    at: &[f64; 2],
+    range: [f64; 2],
+    k: usize,
+    spread: f64,
+    z: [f64; 2],
+) -> Vec<Dipole> {
+    let total = uniform(rng, range);
+    (0..k)
+        .map(|_| {
+            let dir = Vector3::new(0.5 * gauss(rng), 0.5 * gauss(rng), -1.0 + 0.5 * gauss(rng));
+            let moment = dir.normalize() * (total / k as f64);
+            let pos = Vector3::new(
+                at[0] + spread * gauss(rng),
+                at[1] + spread * gauss(rng),
+                uniform(rng, z),
+            );
+            Dipole { pos, moment }
+        })
+        .collect()
+}
+
+/// One session's live loads: a dipole of random direction and a moment drawn from `range`
+/// at 0.5 m above each load's position.
+fn live_load_dipoles(session: &[[f64; 2]], range: [f64; 2], rng: &mut SimRng) -> Vec<Dipole> {
+    session
+        .iter()
+        .map(|p| {
+            let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng));
+            let moment = dir / dir.norm().max(1e-9) * uniform(rng, range);
+            Dipole {
+                pos: Vector3::new(p[0], p[1], 0.5),
+                moment,
+            }
+        })
+        .collect()
+}
+
 impl Field {
-    /// Builds the field of `building` from `params` with `rng`.
+    /// Builds the field of `building` from `params` with `rng` (draws in this order: the
+    /// harmonic features, the building offset, the columns, elevators, stairs, radiators,
+    /// then the live loads).
     pub fn new(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Result<Field> {
         params.validate()?;
         let b0 = Vector3::from(params.b0_enu_ut);
-        let b0n = b0.norm().max(1e-9);
-        // Inclination: sin I = -Bz/|B| (down component over total).
-        let sin_i = (-b0.z / b0n).clamp(-1.0, 1.0);
-        let f_i = (1.0 - sin_i * sin_i) / 4.0 + sin_i * sin_i / 2.0;
-        let l_building = building.footprint_m[0].max(building.footprint_m[1]);
-        let k_min = 2.0 * std::f64::consts::PI / l_building;
-        let jitter = (2.0 * rng.random::<f64>() - 1.0) * params.sigma_jitter_ut;
-        let mut features = Vec::new();
-        for (scale, sigma) in [
-            (&params.coarse, params.coarse.sigma_ut + jitter),
-            (&params.fine, params.fine.sigma_ut),
-        ] {
-            let n = scale.count;
-            if n == 0 {
-                continue;
-            }
-            let first = features.len();
-            let mut made = 0;
-            while made < n {
-                let kx = gauss(rng) / scale.length_m;
-                let ky = gauss(rng) / scale.length_m;
-                let kappa = kx.hypot(ky);
-                if kappa < k_min {
-                    continue;
-                }
-                let phase = rng.random::<f64>() * std::f64::consts::TAU;
-                let ceiling = rng.random::<f64>() < params.ceiling_fraction;
-                let a = sigma / (kappa * (n as f64 * f_i).sqrt());
-                let (decay, sz) = if ceiling {
-                    (kappa, -1.0)
-                } else {
-                    (-kappa, 1.0)
-                };
-                features.push(Feature {
-                    kx,
-                    ky,
-                    decay,
-                    phase,
-                    ax: a * kx,
-                    ay: a * ky,
-                    az: sz * a * kappa,
-                    a,
-                });
-                made += 1;
-            }
-            if params.calibrate_sigma {
-                calibrate(
-                    &mut features[first..],
-                    sigma,
-                    building,
-                    b0 / b0n,
-                    params.z_ref_m,
-                );
-            }
-        }
+        let features = harmonic_features(params, building, rng);
         let offset = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.offset_sigma_ut;
-        let mut dipoles = Vec::new();
-        let ns = params.column_segments;
-        let dz = params.ceiling_m / ns as f64;
-        for c in &building.columns {
-            let m_ind =
-                params.column_moment_am2 * (params.column_moment_log_sigma * gauss(rng)).exp();
-            for s in 0..ns {
-                let z = (s as f64 + 0.5) * dz;
-                let rem =
-                    Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.column_remanent_am2;
-                dipoles.push(Dipole {
-                    pos: Vector3::new(c[0], c[1], z),
-                    moment: Vector3::new(0.0, 0.0, -m_ind / ns as f64) + rem,
-                });
-            }
-        }
-        let mut cluster = |rng: &mut SimRng,
-                           at: &[f64; 2],
-                           range: [f64; 2],
-                           k: usize,
-                           spread: f64,
-                           z: [f64; 2]| {
-            let total = uniform(rng, range);
-            for _ in 0..k {
-                let dir = Vector3::new(0.5 * gauss(rng), 0.5 * gauss(rng), -1.0 + 0.5 * gauss(rng));
-                let moment = dir.normalize() * (total / k as f64);
-                let pos = Vector3::new(
-                    at[0] + spread * gauss(rng),
-                    at[1] + spread * gauss(rng),
-                    uniform(rng, z),
-                );
-                dipoles.push(Dipole { pos, moment });
-            }
-        };
+        let mut dipoles = column_dipoles(params, building, rng);
         for e in &building.elevators {
-            cluster(rng, e, params.elevator_moment_am2, 3, 0.3, [0.5, 3.0]);
+            dipoles.extend(cluster(
+                rng,
+                e,
+                params.elevator_moment_am2,
+                3,
+                0.3,
+                [0.5, 3.0],
+            ));
         }
         for s in &building.stairs {
-            cluster(rng, s, params.stair_moment_am2, 3, 0.3, [0.2, 3.0]);
+            dipoles.extend(cluster(rng, s, params.stair_moment_am2, 3, 0.3, [0.2, 3.0]));
         }
         for r in &building.radiators {
-            cluster(rng, r, params.radiator_moment_am2, 1, 0.0, [0.4, 0.4]);
+            dipoles.extend(cluster(
+                rng,
+                r,
+                params.radiator_moment_am2,
+                1,
+                0.0,
+                [0.4, 0.4],
+            ));
         }
         let live = building
             .live_loads
             .iter()
-            .map(|session| {
-                session
-                    .iter()
-                    .map(|p| {
-                        let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng));
-                        let moment =
-                            dir / dir.norm().max(1e-9) * uniform(rng, params.live_load_moment_am2);
-                        Dipole {
-                            pos: Vector3::new(p[0], p[1], 0.5),
-                            moment,
-                        }
-                    })
-                    .collect()
-            })
+            .map(|session| live_load_dipoles(session, params.live_load_moment_am2, rng))
             .collect();
         Ok(Field {
             b0,
@@ -503,33 +544,12 @@ impl Field {
                 })
                 .collect()
         };
-        let threads = std::thread::available_parallelism()
-            .map(|t| t.get())
-            .unwrap_or(1)
-            .clamp(1, 8)
-            .min(ny);
-        let mut rows: Vec<Vec<f64>> = vec![Vec::new(); ny];
-        std::thread::scope(|scope| {
-            let row = &row;
-            let handles: Vec<_> = (0..threads)
-                .map(|t| {
-                    scope.spawn(move || {
-                        (t..ny)
-                            .step_by(threads)
-                            .map(|iy| (iy, row(iy)))
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            for h in handles {
-                if let Ok(done) = h.join() {
-                    for (iy, r) in done {
-                        rows[iy] = r;
-                    }
-                }
-            }
-        });
-        let v: Vec<f64> = rows.into_iter().flatten().collect();
+        // a row lost to a panicked thread leaves fewer values than the grid has
+        let v: Vec<f64> = super::parallel_map(ny, 8, row)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .collect();
         if v.len() != nx * ny {
             return (0, 0, Vec::new());
         }

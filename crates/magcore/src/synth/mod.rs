@@ -43,6 +43,7 @@ pub mod config;
 pub mod field;
 pub mod magpie_writer;
 pub mod presets;
+mod route;
 pub mod sensor;
 pub mod walk;
 
@@ -108,21 +109,49 @@ pub fn generate(cfg: &SynthConfig, seed: u64) -> Result<SynthData> {
     cfg.validate()?;
     let building = Building::generate(&cfg.name, &cfg.building, &mut stream(seed, 1))?;
     let field = Field::new(&cfg.field, &building, &mut stream(seed, 2))?;
-    let n = cfg.walks;
+    let slots = parallel_map(cfg.walks, 4, |i| {
+        walk_trace(cfg, &building, &field, seed, i)
+    });
+    let mut traces = Vec::with_capacity(slots.len());
+    for (i, s) in slots.into_iter().enumerate() {
+        match s {
+            Some(r) => traces.push(r?),
+            None => return Err(Error::data("", format!("walk {i} was not simulated"))),
+        }
+    }
+    let minutes: f64 = traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
+    tracing::info!(building = %cfg.name, seed, walks = cfg.walks, minutes, "synthetic data generated");
+    Ok(SynthData {
+        config: cfg.clone(),
+        seed,
+        building,
+        field,
+        traces,
+    })
+}
+
+/// `f(0), ..., f(n - 1)` in index order, computed on up to `max_threads` threads (thread `t`
+/// takes `t`, `t + threads`, ...); `None` where a thread panicked (logged). Each result
+/// depends only on its index, so the output does not depend on the thread count.
+pub(crate) fn parallel_map<T: Send>(
+    n: usize,
+    max_threads: usize,
+    f: impl Fn(usize) -> T + Sync,
+) -> Vec<Option<T>> {
     let threads = std::thread::available_parallelism()
         .map(|t| t.get())
         .unwrap_or(1)
-        .clamp(1, 4)
+        .clamp(1, max_threads.max(1))
         .min(n);
-    let mut slots: Vec<Option<Result<Trace>>> = (0..n).map(|_| None).collect();
+    let mut slots: Vec<Option<T>> = (0..n).map(|_| None).collect();
     std::thread::scope(|scope| {
+        let f = &f;
         let handles: Vec<_> = (0..threads)
             .map(|t| {
-                let (building, field) = (&building, &field);
                 scope.spawn(move || {
                     (t..n)
                         .step_by(threads)
-                        .map(|i| (i, walk_trace(cfg, building, field, seed, i)))
+                        .map(|i| (i, f(i)))
                         .collect::<Vec<_>>()
                 })
             })
@@ -134,26 +163,11 @@ pub fn generate(cfg: &SynthConfig, seed: u64) -> Result<SynthData> {
                         slots[i] = Some(r);
                     }
                 }
-                Err(_) => tracing::error!("a walk simulation thread panicked"),
+                Err(_) => tracing::error!("a simulator thread panicked"),
             }
         }
     });
-    let mut traces = Vec::with_capacity(n);
-    for (i, s) in slots.into_iter().enumerate() {
-        match s {
-            Some(r) => traces.push(r?),
-            None => return Err(Error::data("", format!("walk {i} was not simulated"))),
-        }
-    }
-    let minutes: f64 = traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
-    tracing::info!(building = %cfg.name, seed, walks = n, minutes, "synthetic data generated");
-    Ok(SynthData {
-        config: cfg.clone(),
-        seed,
-        building,
-        field,
-        traces,
-    })
+    slots
 }
 
 /// The field of `session` along `pos`: exact at every `stride`-th sample, Catmull-Rom

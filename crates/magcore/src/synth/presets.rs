@@ -65,49 +65,72 @@ impl Preset {
         }
     }
 
-    /// The preset's configuration.
+    /// The preset's configuration: `sim-csl` is [`SynthConfig::default`]; the larger two
+    /// change the walks and the building's layout (the table above).
     pub fn config(self) -> SynthConfig {
-        let base = SynthConfig::default();
         match self {
-            Preset::SimCsl => base,
-            Preset::SimTalbot => SynthConfig {
-                name: self.name().to_string(),
+            Preset::SimCsl => SynthConfig::default(),
+            Preset::SimTalbot => self.larger(Layout {
                 walks: 28,
                 walk_duration_s: [60.0, 90.0],
-                building: BuildingParams {
-                    footprint_m: [70.0, 40.0],
-                    lines_x: 5,
-                    lines_y: 3,
-                    corridor_width_m: 2.5,
-                    drop_fraction: 0.25,
-                    column_grid_m: 6.5,
-                    elevators: 2,
-                    stairs: 3,
-                    radiators: true,
-                    ..BuildingParams::default()
-                },
-                ..base
-            },
-            Preset::SimLoomis => SynthConfig {
-                name: self.name().to_string(),
+                footprint_m: [70.0, 40.0],
+                lines: [5, 3],
+                corridor_width_m: 2.5,
+                drop_fraction: 0.25,
+                column_grid_m: 6.5,
+                elevators: 2,
+                stairs: 3,
+            }),
+            Preset::SimLoomis => self.larger(Layout {
                 walks: 30,
                 walk_duration_s: [75.0, 105.0],
-                building: BuildingParams {
-                    footprint_m: [110.0, 60.0],
-                    lines_x: 6,
-                    lines_y: 4,
-                    corridor_width_m: 2.7,
-                    drop_fraction: 0.35,
-                    column_grid_m: 8.0,
-                    elevators: 3,
-                    stairs: 4,
-                    radiators: true,
-                    ..BuildingParams::default()
-                },
-                ..base
-            },
+                footprint_m: [110.0, 60.0],
+                lines: [6, 4],
+                corridor_width_m: 2.7,
+                drop_fraction: 0.35,
+                column_grid_m: 8.0,
+                elevators: 3,
+                stairs: 4,
+            }),
         }
     }
+
+    /// [`SynthConfig::default`] with this preset's name, `layout` and radiators.
+    fn larger(self, layout: Layout) -> SynthConfig {
+        SynthConfig {
+            name: self.name().to_string(),
+            walks: layout.walks,
+            walk_duration_s: layout.walk_duration_s,
+            building: BuildingParams {
+                footprint_m: layout.footprint_m,
+                lines_x: layout.lines[0],
+                lines_y: layout.lines[1],
+                corridor_width_m: layout.corridor_width_m,
+                drop_fraction: layout.drop_fraction,
+                column_grid_m: layout.column_grid_m,
+                elevators: layout.elevators,
+                stairs: layout.stairs,
+                radiators: true,
+                ..BuildingParams::default()
+            },
+            ..SynthConfig::default()
+        }
+    }
+}
+
+/// What a larger preset changes (the fields of [`SynthConfig`] and [`BuildingParams`] of
+/// the same names).
+struct Layout {
+    walks: usize,
+    walk_duration_s: [f64; 2],
+    footprint_m: [f64; 2],
+    /// `lines_x`, `lines_y`.
+    lines: [usize; 2],
+    corridor_width_m: f64,
+    drop_fraction: f64,
+    column_grid_m: f64,
+    elevators: usize,
+    stairs: usize,
 }
 
 impl std::fmt::Display for Preset {

@@ -1,6 +1,6 @@
 //! Hand-held walks: a pedestrian on a random route of the corridor graph, with the phone's
 //! true trajectory, attitude, specific force and body rates (docs/synthetic-data-physics.md
-//! §4-5).
+//! §4-5). The route and its filleted centre line come from the crate-private `route` module.
 //!
 //! The motion is written as positions and attitudes at 100 Hz by formula; the world
 //! acceleration is their second difference and the body rate the first difference of the
@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SimRng;
 use super::building::Building;
+use super::route::{CentreLine, route};
 use crate::error::{Error, Result};
 
 /// Standard gravity, m/s².
@@ -202,129 +203,6 @@ pub struct WalkTruth {
     pub cadence_hz: f64,
 }
 
-/// A piece of the walked centre line.
-#[derive(Debug, Clone, Copy)]
-enum Piece {
-    Line {
-        a: Vector2<f64>,
-        dir: Vector2<f64>,
-        len: f64,
-    },
-    Arc {
-        c: Vector2<f64>,
-        r: f64,
-        a0: f64,
-        sweep: f64,
-    },
-}
-
-impl Piece {
-    fn len(&self) -> f64 {
-        match *self {
-            Piece::Line { len, .. } => len,
-            Piece::Arc { r, sweep, .. } => r * sweep.abs(),
-        }
-    }
-    /// Point, unit tangent and radius of curvature (infinite on lines) at `u` metres in.
-    fn at(&self, u: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
-        match *self {
-            Piece::Line { a, dir, .. } => (a + dir * u, dir, f64::INFINITY),
-            Piece::Arc { c, r, a0, sweep } => {
-                let sg = sweep.signum();
-                let th = a0 + sg * u / r;
-                let (s, co) = th.sin_cos();
-                (c + Vector2::new(co, s) * r, Vector2::new(-s, co) * sg, r)
-            }
-        }
-    }
-}
-
-/// The walked centre line: lines joined by corner fillets.
-#[derive(Debug, Clone)]
-struct CentreLine {
-    pieces: Vec<Piece>,
-    start: Vec<f64>,
-    total: f64,
-}
-
-impl CentreLine {
-    fn from_polyline(pts: &[Vector2<f64>], radius: f64) -> CentreLine {
-        let mut pieces = Vec::new();
-        let mut cur = pts[0];
-        for i in 1..pts.len() {
-            let p = pts[i];
-            let d_in = (p - pts[i - 1]).normalize();
-            let mut end = p;
-            let mut arc = None;
-            if let Some(next) = pts.get(i + 1) {
-                let d_out = (next - p).normalize();
-                let cross = d_in.x * d_out.y - d_in.y * d_out.x;
-                let alpha = cross.atan2(d_in.dot(&d_out));
-                if alpha.abs() > 1e-3 {
-                    let half_tan = (alpha.abs() / 2.0).tan();
-                    let l_in = (p - cur).norm();
-                    let l_out = (next - p).norm();
-                    let r = radius.min(0.45 * l_in.min(l_out) / half_tan);
-                    let t = r * half_tan;
-                    let a = p - d_in * t;
-                    let n_in = Vector2::new(-d_in.y, d_in.x) * alpha.signum();
-                    let c = a + n_in * r;
-                    let ca = a - c;
-                    arc = Some((
-                        Piece::Arc {
-                            c,
-                            r,
-                            a0: ca.y.atan2(ca.x),
-                            sweep: alpha,
-                        },
-                        p + d_out * t,
-                    ));
-                    end = a;
-                }
-            }
-            let len = (end - cur).norm();
-            if len > 1e-9 {
-                pieces.push(Piece::Line {
-                    a: cur,
-                    dir: (end - cur) / len,
-                    len,
-                });
-            }
-            match arc {
-                Some((piece, b)) => {
-                    pieces.push(piece);
-                    cur = b;
-                }
-                None => cur = end,
-            }
-        }
-        let mut start = Vec::with_capacity(pieces.len());
-        let mut total = 0.0;
-        for p in &pieces {
-            start.push(total);
-            total += p.len();
-        }
-        CentreLine {
-            pieces,
-            start,
-            total,
-        }
-    }
-
-    /// Point, tangent, radius of curvature at arc length `s` (clamped); `cursor` speeds up
-    /// monotone queries.
-    fn at(&self, s: f64, cursor: &mut usize) -> (Vector2<f64>, Vector2<f64>, f64) {
-        let s = s.clamp(0.0, self.total);
-        while *cursor + 1 < self.pieces.len() && self.start[*cursor + 1] <= s {
-            *cursor += 1;
-        }
-        while *cursor > 0 && self.start[*cursor] > s {
-            *cursor -= 1;
-        }
-        self.pieces[*cursor].at(s - self.start[*cursor])
-    }
-}
-
 fn gauss(rng: &mut SimRng) -> f64 {
     StandardNormal.sample(rng)
 }
@@ -337,35 +215,6 @@ fn uniform(rng: &mut SimRng, a: f64, b: f64) -> f64 {
 fn ramp(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
-}
-
-/// Random route on the graph without immediate backtracking, at least `min_len` metres long.
-fn route(b: &Building, min_len: f64, rng: &mut SimRng) -> Result<Vec<Vector2<f64>>> {
-    let starts: Vec<usize> = (0..b.nodes.len())
-        .filter(|&n| !b.neighbours(n).is_empty())
-        .collect();
-    if starts.is_empty() {
-        return Err(Error::data("", "building has no corridors"));
-    }
-    let mut prev = usize::MAX;
-    let mut cur = starts[rng.random_range(0..starts.len())];
-    let pt = |n: usize| Vector2::new(b.nodes[n][0], b.nodes[n][1]);
-    let mut pts = vec![pt(cur)];
-    let mut len = 0.0;
-    while len < min_len {
-        let nb = b.neighbours(cur);
-        let choices: Vec<usize> = nb.iter().copied().filter(|&n| n != prev).collect();
-        let next = if choices.is_empty() {
-            prev
-        } else {
-            choices[rng.random_range(0..choices.len())]
-        };
-        len += (pt(next) - pt(cur)).norm();
-        pts.push(pt(next));
-        prev = cur;
-        cur = next;
-    }
-    Ok(pts)
 }
 
 /// A smooth stationary random process with standard deviation `sd` and an OU-like
@@ -422,16 +271,23 @@ impl Regrip {
     }
 }
 
+/// Internal time step, seconds (100 Hz).
+const H: f64 = 0.01;
+
+/// Degrees to radians.
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
 /// Simulates one walk of `n_out` samples at 50 Hz in `building`.
+///
+/// Steps (and the order of the random draws): the walker's cruise speed and cadence, a
+/// route, the speed profile along it, the per-walk hand constants ([`Gait`]), the re-grips,
+/// the 100 Hz trajectory, then the inertial signals averaged to 50 Hz.
 pub fn simulate(
     building: &Building,
     p: &WalkParams,
     n_out: usize,
     rng: &mut SimRng,
 ) -> Result<WalkTruth> {
-    const H: f64 = 0.01; // internal step, 100 Hz
-    let deg = std::f64::consts::PI / 180.0;
-    let tau = std::f64::consts::TAU;
     let v_cruise = (p.speed_mean_ms + p.speed_sd_ms * gauss(rng))
         .clamp(p.speed_range_ms[0], p.speed_range_ms[1]);
     let f = (p.cadence_mean_hz + p.cadence_sd_hz * gauss(rng))
@@ -442,84 +298,154 @@ pub fn simulate(
         &route(building, duration * v_cruise * 1.2 + 20.0, rng)?,
         p.corner_radius_m,
     );
+    let speed = SpeedProfile::new(&line, v_cruise, p);
+    let gait = Gait::draw(building, p, f, rng);
+    let regrips = regrips(p, duration, rng);
+    let (pos, att) = trajectory(&line, &speed, &gait, &regrips, p, n_int, rng);
+    Ok(inertial_at_50_hz(&pos, &att, n_out, v_cruise, f))
+}
 
-    // Speed profile over arc length: turn law, then acceleration-limited, then smoothed.
-    let ds = 0.05;
-    let ns = (line.total / ds).ceil() as usize + 1;
-    let mut cursor = 0;
-    let mut vmax: Vec<f64> = (0..ns)
-        .map(|i| {
-            let (_, _, r) = line.at(i as f64 * ds, &mut cursor);
-            if r.is_finite() {
-                v_cruise.min(p.turn_k * r.cbrt())
-            } else {
-                v_cruise
-            }
-        })
-        .collect();
-    let a2 = 2.0 * p.accel_limit_ms2 * ds;
-    for i in 1..ns {
-        vmax[i] = vmax[i].min((vmax[i - 1] * vmax[i - 1] + a2).sqrt());
+/// The walking speed over arc length: the turn law, then acceleration-limited both ways,
+/// then a ±0.5 m moving average; sampled every [`SpeedProfile::DS`] metres.
+struct SpeedProfile {
+    v: Vec<f64>,
+}
+
+impl SpeedProfile {
+    /// Arc-length step, metres.
+    const DS: f64 = 0.05;
+
+    fn new(line: &CentreLine, v_cruise: f64, p: &WalkParams) -> SpeedProfile {
+        let ds = Self::DS;
+        let ns = (line.total / ds).ceil() as usize + 1;
+        let mut cursor = 0;
+        let mut vmax: Vec<f64> = (0..ns)
+            .map(|i| {
+                let (_, _, r) = line.at(i as f64 * ds, &mut cursor);
+                if r.is_finite() {
+                    v_cruise.min(p.turn_k * r.cbrt())
+                } else {
+                    v_cruise
+                }
+            })
+            .collect();
+        let a2 = 2.0 * p.accel_limit_ms2 * ds;
+        for i in 1..ns {
+            vmax[i] = vmax[i].min((vmax[i - 1] * vmax[i - 1] + a2).sqrt());
+        }
+        for i in (0..ns - 1).rev() {
+            vmax[i] = vmax[i].min((vmax[i + 1] * vmax[i + 1] + a2).sqrt());
+        }
+        let w = 10; // ±0.5 m moving average
+        let mut prefix = vec![0.0; ns + 1];
+        for i in 0..ns {
+            prefix[i + 1] = prefix[i] + vmax[i];
+        }
+        let v = (0..ns)
+            .map(|i| {
+                let (lo, hi) = (i.saturating_sub(w), (i + w + 1).min(ns));
+                (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+            })
+            .collect();
+        SpeedProfile { v }
     }
-    for i in (0..ns - 1).rev() {
-        vmax[i] = vmax[i].min((vmax[i + 1] * vmax[i + 1] + a2).sqrt());
-    }
-    let w = 10; // ±0.5 m moving average
-    let mut prefix = vec![0.0; ns + 1];
-    for i in 0..ns {
-        prefix[i + 1] = prefix[i] + vmax[i];
-    }
-    let vprof: Vec<f64> = (0..ns)
-        .map(|i| {
-            let (lo, hi) = (i.saturating_sub(w), (i + w + 1).min(ns));
-            (prefix[hi] - prefix[lo]) / (hi - lo) as f64
-        })
-        .collect();
-    let v_at = |s: f64| {
-        let x = (s / ds).clamp(0.0, (ns - 1) as f64);
+
+    /// Speed at arc length `s` metres (linear between samples), m/s.
+    fn at(&self, s: f64) -> f64 {
+        let ns = self.v.len();
+        let x = (s / Self::DS).clamp(0.0, (ns - 1) as f64);
         let i = (x.floor() as usize).min(ns.saturating_sub(2));
         let u = x - i as f64;
         if ns < 2 {
-            vprof[0]
+            self.v[0]
         } else {
-            vprof[i] * (1.0 - u) + vprof[i + 1] * u
+            self.v[i] * (1.0 - u) + self.v[i + 1] * u
         }
-    };
+    }
+}
 
-    // Per-walk constants.
-    let w_min = building.min_width_m();
-    let d_max = (0.5 * w_min - 0.3 * p.corner_radius_m - 0.2 - p.sway_m).max(0.0);
-    let z_hand =
-        p.z_hand_m + (p.z_hand_sd_m * gauss(rng)).clamp(-2.0 * p.z_hand_sd_m, 2.0 * p.z_hand_sd_m);
-    let a_z = (p.bounce_ms2 * uniform(rng, 0.8, 1.2)) / (tau * f).powi(2);
-    let (ph_l, ph_2, ph_f, ph_p, ph_r, ph_y) = (
-        tau * rng.random::<f64>(),
-        tau * rng.random::<f64>(),
-        tau * rng.random::<f64>(),
-        tau * rng.random::<f64>(),
-        tau * rng.random::<f64>(),
-        tau * rng.random::<f64>(),
-    );
-    let lat0 = p.lateral_sd_m * gauss(rng);
-    let (pitch0, roll0) = match p.pose {
-        Pose::SurveyFlat => (
-            (3.7 + 1.5 * gauss(rng)) * deg,
-            (-3.3 + 1.5 * gauss(rng)) * deg,
-        ),
-        Pose::Reading => (
-            (30.0 + 10.0 * gauss(rng)).clamp(10.0, 50.0) * deg,
-            3.0 * gauss(rng) * deg,
-        ),
-    };
-    let yaw0 = p.heading_offset_sd_deg * deg * gauss(rng);
-    let amp =
-        |rms: f64, rng: &mut SimRng| rms * deg * std::f64::consts::SQRT_2 * uniform(rng, 0.7, 1.3);
-    let (a_p, a_r, a_y) = (
-        amp(p.pitch_wobble_deg, rng),
-        amp(p.roll_wobble_deg, rng),
-        amp(p.yaw_wobble_deg, rng),
-    );
-    // Re-grips: each pulse is two tilt changes (away and back), so pulses come at half the rate.
+/// The per-walk constants of the walker and the hand.
+struct Gait {
+    /// Cadence, Hz.
+    f: f64,
+    /// Largest lateral offset from the centre line, metres.
+    d_max: f64,
+    /// Phone height, metres.
+    z_hand: f64,
+    /// Bounce amplitude, metres.
+    a_z: f64,
+    /// Phases of the sway, bounce harmonic, surge, pitch, roll and yaw wobbles, radians.
+    ph_l: f64,
+    ph_2: f64,
+    ph_f: f64,
+    ph_p: f64,
+    ph_r: f64,
+    ph_y: f64,
+    /// Lateral offset at the start, metres.
+    lat0: f64,
+    /// Pose tilt and heading offset, radians.
+    pitch0: f64,
+    roll0: f64,
+    yaw0: f64,
+    /// Wobble amplitudes, radians.
+    a_p: f64,
+    a_r: f64,
+    a_y: f64,
+}
+
+impl Gait {
+    fn draw(building: &Building, p: &WalkParams, f: f64, rng: &mut SimRng) -> Gait {
+        let tau = std::f64::consts::TAU;
+        let w_min = building.min_width_m();
+        let d_max = (0.5 * w_min - 0.3 * p.corner_radius_m - 0.2 - p.sway_m).max(0.0);
+        let z_hand = p.z_hand_m
+            + (p.z_hand_sd_m * gauss(rng)).clamp(-2.0 * p.z_hand_sd_m, 2.0 * p.z_hand_sd_m);
+        let a_z = (p.bounce_ms2 * uniform(rng, 0.8, 1.2)) / (tau * f).powi(2);
+        let [ph_l, ph_2, ph_f, ph_p, ph_r, ph_y] = [(); 6].map(|_| tau * rng.random::<f64>());
+        let lat0 = p.lateral_sd_m * gauss(rng);
+        let (pitch0, roll0) = match p.pose {
+            Pose::SurveyFlat => (
+                (3.7 + 1.5 * gauss(rng)) * DEG,
+                (-3.3 + 1.5 * gauss(rng)) * DEG,
+            ),
+            Pose::Reading => (
+                (30.0 + 10.0 * gauss(rng)).clamp(10.0, 50.0) * DEG,
+                3.0 * gauss(rng) * DEG,
+            ),
+        };
+        let yaw0 = p.heading_offset_sd_deg * DEG * gauss(rng);
+        let amp = |rms: f64, rng: &mut SimRng| {
+            rms * DEG * std::f64::consts::SQRT_2 * uniform(rng, 0.7, 1.3)
+        };
+        let a_p = amp(p.pitch_wobble_deg, rng);
+        let a_r = amp(p.roll_wobble_deg, rng);
+        let a_y = amp(p.yaw_wobble_deg, rng);
+        Gait {
+            f,
+            d_max,
+            z_hand,
+            a_z,
+            ph_l,
+            ph_2,
+            ph_f,
+            ph_p,
+            ph_r,
+            ph_y,
+            lat0,
+            pitch0,
+            roll0,
+            yaw0,
+            a_p,
+            a_r,
+            a_y,
+        }
+    }
+}
+
+/// Re-grips after the start: each pulse is two tilt changes (away and back), so pulses come
+/// at half of [`WalkParams::regrips_per_min`].
+fn regrips(p: &WalkParams, duration: f64, rng: &mut SimRng) -> Vec<Regrip> {
+    let tau = std::f64::consts::TAU;
     let mut regrips = Vec::new();
     let rate = p.regrips_per_min / 60.0 / 2.0;
     if rate > 0.0 {
@@ -529,7 +455,7 @@ pub fn simulate(
             if t >= duration {
                 break;
             }
-            let mag = uniform(rng, 10.0, 16.0) * deg;
+            let mag = uniform(rng, 10.0, 16.0) * DEG;
             let beta = tau * rng.random::<f64>();
             let g = Regrip {
                 t0: t,
@@ -543,18 +469,28 @@ pub fn simulate(
             regrips.push(g);
         }
     }
+    regrips
+}
 
-    // 100 Hz trajectory: positions and attitudes by formula. The lateral offset and the
-    // heading drift are smooth OU-like processes (sums of random sinusoids), so that their
-    // derivatives stay physical.
+/// The 100 Hz trajectory (`n_int` samples from t = -H): positions and attitudes by formula.
+/// The lateral offset and the heading drift are smooth OU-like processes (sums of random
+/// sinusoids), so that their derivatives stay physical.
+fn trajectory(
+    line: &CentreLine,
+    speed: &SpeedProfile,
+    g: &Gait,
+    regrips: &[Regrip],
+    p: &WalkParams,
+    n_int: usize,
+    rng: &mut SimRng,
+) -> (Vec<Vector3<f64>>, Vec<UnitQuaternion<f64>>) {
+    let (tau, pi, f) = (std::f64::consts::TAU, std::f64::consts::PI, g.f);
     let lateral_drift = SmoothNoise::new(p.lateral_sd_m, p.lateral_tau_s, rng);
-    let heading_drift = SmoothNoise::new(p.heading_drift_sd_deg * deg, p.heading_drift_tau_s, rng);
+    let heading_drift = SmoothNoise::new(p.heading_drift_sd_deg * DEG, p.heading_drift_tau_s, rng);
     let mut s = 0.0;
-    cursor = 0;
+    let mut cursor = 0;
     let (_, t0, _) = line.at(0.0, &mut cursor);
-    let mut psi = t0.y.atan2(t0.x);
-    let mut psi_path_prev = psi;
-    let mut psi_path_unwrapped = psi;
+    let mut heading = Heading::new(t0.y.atan2(t0.x));
     let mut pos = Vec::with_capacity(n_int);
     let mut att = Vec::with_capacity(n_int);
     for k in 0..n_int {
@@ -563,55 +499,90 @@ pub fn simulate(
         let (c, tan, _) = line.at(s, &mut cursor);
         let nrm = Vector2::new(-tan.y, tan.x);
         let lat_ou = lateral_drift.at(t) - lateral_drift.at(0.0);
-        let d_soft = if d_max > 0.0 {
-            d_max * ((lat0 + env * lat_ou) / d_max).tanh()
+        let d_soft = if g.d_max > 0.0 {
+            g.d_max * ((g.lat0 + env * lat_ou) / g.d_max).tanh()
         } else {
             0.0
         };
-        let lateral = d_soft + env * p.sway_m * (std::f64::consts::PI * f * t + ph_l).sin();
+        let lateral = d_soft + env * p.sway_m * (pi * f * t + g.ph_l).sin();
         let xy = c + nrm * lateral;
-        let z = z_hand
-            + env * a_z * ((tau * f * t).sin() + p.bounce_h2 * (2.0 * tau * f * t + ph_2).sin());
+        let z = g.z_hand
+            + env
+                * g.a_z
+                * ((tau * f * t).sin() + p.bounce_h2 * (2.0 * tau * f * t + g.ph_2).sin());
         pos.push(Vector3::new(xy.x, xy.y, z));
-        // Heading: path tangent, lagged by 0.25 s so the yaw rate is continuous.
-        let psi_path = tan.y.atan2(tan.x);
-        let mut dpsi = psi_path - psi_path_prev;
-        dpsi = (dpsi + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI;
-        psi_path_unwrapped += dpsi;
-        psi_path_prev = psi_path;
-        psi += (psi_path_unwrapped - psi) * (H / 0.25);
+        let psi = heading.follow(tan.y.atan2(tan.x));
         let (mut rg_p, mut rg_r) = (0.0, 0.0);
-        for g in &regrips {
-            if t >= g.t0 && t <= g.t0 + g.rise + g.hold + g.fall {
-                let u = g.at(t);
-                rg_p += g.pitch * u;
-                rg_r += g.roll * u;
+        for r in regrips {
+            if t >= r.t0 && t <= r.t0 + r.rise + r.hold + r.fall {
+                let u = r.at(t);
+                rg_p += r.pitch * u;
+                rg_r += r.roll * u;
             }
         }
         let yaw = psi - std::f64::consts::FRAC_PI_2
-            + yaw0
+            + g.yaw0
             + heading_drift.at(t)
-            + env * a_y * (std::f64::consts::PI * f * t + ph_y).sin();
-        let pitch = pitch0 + rg_p + env * a_p * (tau * f * t + ph_p).sin();
-        let roll = roll0 + rg_r + env * a_r * (std::f64::consts::PI * f * t + ph_r).sin();
+            + env * g.a_y * (pi * f * t + g.ph_y).sin();
+        let pitch = g.pitch0 + rg_p + env * g.a_p * (tau * f * t + g.ph_p).sin();
+        let roll = g.roll0 + rg_r + env * g.a_r * (pi * f * t + g.ph_r).sin();
         let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), pitch)
             * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), roll);
         att.push(q);
         // Advance.
-        let v = env * v_at(s) * (1.0 + env * p.surge * (tau * f * t + ph_f).sin());
+        let v = env * speed.at(s) * (1.0 + env * p.surge * (tau * f * t + g.ph_f).sin());
         s += v * H;
     }
+    (pos, att)
+}
 
-    // Inertial signals at 100 Hz (interior samples), then pairs averaged to 50 Hz.
+/// The walker's heading: the path tangent's direction, unwrapped and lagged by 0.25 s so
+/// that the yaw rate is continuous.
+struct Heading {
+    psi: f64,
+    path_prev: f64,
+    path_unwrapped: f64,
+}
+
+impl Heading {
+    fn new(psi: f64) -> Heading {
+        Heading {
+            psi,
+            path_prev: psi,
+            path_unwrapped: psi,
+        }
+    }
+
+    /// One step towards the tangent direction `psi_path` (radians); returns the heading.
+    fn follow(&mut self, psi_path: f64) -> f64 {
+        let pi = std::f64::consts::PI;
+        let mut dpsi = psi_path - self.path_prev;
+        dpsi = (dpsi + pi).rem_euclid(std::f64::consts::TAU) - pi;
+        self.path_unwrapped += dpsi;
+        self.path_prev = psi_path;
+        self.psi += (self.path_unwrapped - self.psi) * (H / 0.25);
+        self.psi
+    }
+}
+
+/// Inertial signals at 100 Hz (interior samples: second difference of the positions, first
+/// difference of the attitudes), then pairs of samples averaged to `n_out` at 50 Hz.
+fn inertial_at_50_hz(
+    pos: &[Vector3<f64>],
+    att: &[UnitQuaternion<f64>],
+    n_out: usize,
+    cruise_speed_ms: f64,
+    cadence_hz: f64,
+) -> WalkTruth {
     let g_w = Vector3::new(0.0, 0.0, -GRAVITY_MS2);
     let mut out = WalkTruth {
         pos_m: Vec::with_capacity(n_out),
         world_from_device: Vec::with_capacity(n_out),
         specific_force_ms2: Vec::with_capacity(n_out),
         body_rate_rads: Vec::with_capacity(n_out),
-        cruise_speed_ms: v_cruise,
-        cadence_hz: f,
+        cruise_speed_ms,
+        cadence_hz,
     };
     let inertial = |k: usize| {
         let a_w = (pos[k + 1] - pos[k] * 2.0 + pos[k - 1]) / (H * H);
@@ -629,7 +600,7 @@ pub fn simulate(
         out.specific_force_ms2.push((fa + fb) * 0.5);
         out.body_rate_rads.push((wa + wb) * 0.5);
     }
-    Ok(out)
+    out
 }
 
 #[cfg(test)]
@@ -653,25 +624,6 @@ mod tests {
         )
         .unwrap();
         (b, w)
-    }
-
-    #[test]
-    fn centre_line_fillets_a_right_angle_with_the_radius() {
-        let pts = [
-            Vector2::new(0.0, 0.0),
-            Vector2::new(10.0, 0.0),
-            Vector2::new(10.0, 10.0),
-        ];
-        let l = CentreLine::from_polyline(&pts, 1.0);
-        assert_eq!(l.pieces.len(), 3);
-        let expected = 9.0 + 9.0 + std::f64::consts::FRAC_PI_2;
-        assert!((l.total - expected).abs() < 1e-9, "{}", l.total);
-        let mut c = 0;
-        let (end, tan, _) = l.at(l.total, &mut c);
-        assert!(
-            (end - Vector2::new(10.0, 10.0)).norm() < 1e-9
-                && (tan - Vector2::new(0.0, 1.0)).norm() < 1e-9
-        );
     }
 
     #[test]
