@@ -9,13 +9,111 @@
 //! let back = Split::from_manifest(&s.to_manifest(&ids), &ids, "split.json").unwrap();
 //! assert_eq!(back, s);
 //! ```
+//!
+//! A split is named by a [`SplitSpec`] (`--split` / `split = "..."`): `auto`,
+//! `fraction:TRAIN:VAL` or the path of a manifest; [`Split::from_spec`] resolves it against
+//! the traces:
+//!
+//! ```
+//! use magcore::split::{Split, SplitSpec};
+//! let spec: SplitSpec = "fraction:0.5:0.25".parse().unwrap();
+//! assert_eq!(spec, SplitSpec::Fraction { train: 0.5, val: 0.25 });
+//! let ids: Vec<String> = (0..8).map(|i| format!("t{i}")).collect();
+//! let s = Split::from_spec(&spec, &[], &ids, None, 0).unwrap();
+//! assert_eq!((s.train.len(), s.val.len(), s.test.len()), (4, 2, 2));
+//! assert!("fraction:0.5".parse::<SplitSpec>().is_err());
+//! ```
 use std::collections::HashMap;
-use std::path::Path;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::trace::Trace;
+
+/// Fractions of the default split when nothing else applies: 70 % training, 15 % validation
+/// (the rest, 15 %, test).
+pub const DEFAULT_FRACTIONS: (f64, f64) = (0.7, 0.15);
+
+/// How to split a data set, as written on the command line or in an experiment file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SplitSpec {
+    /// `auto`: the manifest that came with the data (a prep cache), else the MagPIE rule for
+    /// MagPIE data ([`Split::magpie_rule`]), else [`DEFAULT_FRACTIONS`] by seed.
+    Auto,
+    /// `fraction:TRAIN:VAL`: [`Split::by_fraction`] with these fractions (the rest is test).
+    Fraction {
+        /// Fraction of the traces for training.
+        train: f64,
+        /// Fraction of the traces for validation.
+        val: f64,
+    },
+    /// Any other text: the path of a manifest JSON written by [`Split::to_manifest`].
+    Manifest(PathBuf),
+}
+
+impl FromStr for SplitSpec {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<SplitSpec> {
+        let Some(rest) = s.strip_prefix("fraction:") else {
+            return Ok(match s {
+                "auto" => SplitSpec::Auto,
+                path => SplitSpec::Manifest(PathBuf::from(path)),
+            });
+        };
+        let bad = |what: String| Error::config("split", format!("`{s}`: {what}"));
+        let fraction = |name: &str, v: &str| {
+            v.parse::<f64>()
+                .map_err(|e| bad(format!("{name} fraction `{v}`: {e}")))
+        };
+        match rest.split(':').collect::<Vec<_>>().as_slice() {
+            [train, val] => Ok(SplitSpec::Fraction {
+                train: fraction("train", train)?,
+                val: fraction("val", val)?,
+            }),
+            _ => Err(bad(
+                "expected fraction:TRAIN:VAL, e.g. fraction:0.7:0.15".into()
+            )),
+        }
+    }
+}
+
+impl fmt::Display for SplitSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SplitSpec::Auto => f.write_str("auto"),
+            SplitSpec::Fraction { train, val } => write!(f, "fraction:{train}:{val}"),
+            SplitSpec::Manifest(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+/// The trial number N of a MagPIE trace's `trial` field: the digits before the first `.`,
+/// `-` or `_` (`"3"`, `"3.1"`, `"12_b"`), 0 when there are none.
+///
+/// ```
+/// assert_eq!(magcore::split::magpie_trial_number("12_b"), 12);
+/// assert_eq!(magcore::split::magpie_trial_number("x"), 0);
+/// ```
+pub fn magpie_trial_number(trial: &str) -> u32 {
+    trial
+        .split(['.', '-', '_'])
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+/// The keys of [`Split::magpie_rule`] of the traces: (live-load flag, trial number).
+pub fn magpie_keys(traces: &[Trace]) -> Vec<(Option<bool>, u32)> {
+    traces
+        .iter()
+        .map(|t| (t.meta.live_loads, magpie_trial_number(&t.meta.trial)))
+        .collect()
+}
 
 /// Trace indices of each part (sorted, disjoint).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -172,6 +270,38 @@ impl Split {
         }
         out.sort();
         Ok(out)
+    }
+
+    /// Resolves `spec` for `traces` (`ids[i]` the id of trace i): a manifest (the spec's or,
+    /// for `auto`, the `bundled` one that came with the data) read against `ids`, fractions
+    /// by `seed`, the MagPIE rule ([`magpie_keys`]) for `auto` on MagPIE traces, else
+    /// [`DEFAULT_FRACTIONS`] by `seed`.
+    ///
+    /// Errors name the manifest file (unreadable, unknown ids) or the bad fraction.
+    pub fn from_spec(
+        spec: &SplitSpec,
+        traces: &[Trace],
+        ids: &[String],
+        bundled: Option<&Path>,
+        seed: u64,
+    ) -> Result<Split> {
+        let manifest = match spec {
+            SplitSpec::Auto => bundled,
+            SplitSpec::Fraction { .. } => None,
+            SplitSpec::Manifest(path) => Some(path.as_path()),
+        };
+        if let Some(m) = manifest {
+            let text = std::fs::read_to_string(m).map_err(|e| Error::io(m, e))?;
+            return Split::from_manifest(&text, ids, m);
+        }
+        if let SplitSpec::Fraction { train, val } = spec {
+            return Split::by_fraction(ids.len(), *train, *val, seed);
+        }
+        if traces.first().is_some_and(|t| t.meta.dataset == "magpie") {
+            return Ok(Split::magpie_rule(&magpie_keys(traces)));
+        }
+        let (train, val) = DEFAULT_FRACTIONS;
+        Split::by_fraction(ids.len(), train, val, seed)
     }
 
     /// Leave-one-trace-out folds: fold k tests trace k and trains on the others (no validation).
@@ -431,6 +561,106 @@ mod tests {
         assert!(err.to_string().contains("two parts"), "{err}");
         let err = Split::from_manifest("{\"train\": [}", &ids, "m.json").unwrap_err();
         assert!(matches!(err, Error::Parse { line: 1, .. }), "{err}");
+    }
+
+    #[test]
+    fn split_specs_parse_and_print_back() {
+        for (text, spec) in [
+            ("auto", SplitSpec::Auto),
+            (
+                "fraction:0.7:0.15",
+                SplitSpec::Fraction {
+                    train: 0.7,
+                    val: 0.15,
+                },
+            ),
+            (
+                "runs/a/split.json",
+                SplitSpec::Manifest("runs/a/split.json".into()),
+            ),
+        ] {
+            assert_eq!(text.parse::<SplitSpec>().unwrap(), spec, "{text}");
+            assert_eq!(spec.to_string(), text);
+        }
+    }
+
+    #[test]
+    fn bad_split_specs_are_config_errors_naming_the_spec() {
+        for text in [
+            "fraction:0.7",
+            "fraction:0.7:0.1:0.1",
+            "fraction:x:0.1",
+            "fraction:0.7:",
+        ] {
+            let err = text.parse::<SplitSpec>().unwrap_err();
+            assert!(matches!(err, Error::Config { .. }), "{text}: {err}");
+            assert!(err.to_string().contains(text), "{err}");
+        }
+    }
+
+    #[test]
+    fn magpie_trial_numbers_come_before_the_first_separator() {
+        for (trial, n) in [
+            ("3", 3),
+            ("3.1", 3),
+            ("11-b", 11),
+            ("7_x", 7),
+            ("", 0),
+            ("a1", 0),
+        ] {
+            assert_eq!(magpie_trial_number(trial), n, "{trial}");
+        }
+    }
+
+    fn traces(dataset: &str, n: usize) -> Vec<Trace> {
+        (0..n)
+            .map(|i| Trace {
+                meta: crate::trace::TraceMeta {
+                    dataset: dataset.into(),
+                    trial: i.to_string(),
+                    live_loads: Some(false),
+                    ..Default::default()
+                },
+                rate_hz: 50.0,
+                t_s: Vec::new(),
+                mag_ut: Vec::new(),
+                acc_ms2: Vec::new(),
+                gyro_rads: None,
+                pos_m: Vec::new(),
+                z_m: None,
+                world_from_device: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn auto_split_uses_the_bundled_manifest_then_the_magpie_rule_then_fractions() {
+        let ids: Vec<String> = (0..10).map(|i| format!("t{i}")).collect();
+        let magpie = traces("magpie", 10);
+        let s = Split::from_spec(&SplitSpec::Auto, &magpie, &ids, None, 3).unwrap();
+        assert_eq!(s, Split::magpie_rule(&magpie_keys(&magpie)));
+        let synth = traces("synth", 10);
+        let s = Split::from_spec(&SplitSpec::Auto, &synth, &ids, None, 3).unwrap();
+        assert_eq!(s, Split::by_fraction(10, 0.7, 0.15, 3).unwrap());
+        let dir = tempfile::tempdir().unwrap();
+        let m = dir.path().join("split.json");
+        let want = Split {
+            train: vec![0, 1],
+            val: vec![],
+            test: vec![9],
+        };
+        std::fs::write(&m, want.to_manifest(&ids)).unwrap();
+        let s = Split::from_spec(&SplitSpec::Auto, &magpie, &ids, Some(&m), 3).unwrap();
+        assert_eq!(s, want);
+        let s = Split::from_spec(&SplitSpec::Manifest(m), &synth, &ids, None, 3).unwrap();
+        assert_eq!(s, want);
+    }
+
+    #[test]
+    fn missing_manifest_is_an_error_naming_it() {
+        let spec = SplitSpec::Manifest("/nonexistent/split.json".into());
+        let err = Split::from_spec(&spec, &[], &["a".into()], None, 0).unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/split.json"), "{err}");
     }
 
     #[test]
