@@ -63,6 +63,7 @@ pub mod resample;
 pub mod rotation;
 pub mod split;
 pub mod stats;
+pub mod sweep;
 pub mod synth;
 pub mod trace;
 pub mod window;
