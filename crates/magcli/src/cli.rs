@@ -1,4 +1,5 @@
-//! Command-line arguments (clap). Names and flags listed in the issues are a contract.
+//! Command-line arguments (clap): every `Args` struct of magcli lives here, and this module
+//! imports nothing of `commands`. Names and flags listed in the issues are a contract.
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
@@ -39,6 +40,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Evaluate a trained model on its test split or on other data, optionally rotated.
     ///
+    /// --building NAME alone evaluates on that building's test split (by the run's split
+    /// rule); --data PATH on every trace of PATH.
+    ///
     /// Example: magcli eval --model runs/csl-inv --rotation random:5 --json
     Eval(EvalArgs),
     /// Predict positions for every window of a data set (or a stream on stdin).
@@ -61,26 +65,27 @@ pub enum Command {
     /// from an unknown start, on every test trace; metrics, positions and figures.
     ///
     /// Example: magcli pf --building sim-csl --out runs/pf-csl --json
-    Pf(crate::commands::pf::PfArgs),
+    Pf(PfArgs),
     /// Export a trained network to ONNX: raw feature windows in, (x, y) metres out.
     ///
     /// The normaliser is part of the graph. Needs a magcli built with `--features onnx`.
     ///
     /// Example: magcli export --model runs/csl-inv --onnx csl-inv.onnx
-    Export(crate::commands::export::ExportArgs),
+    Export(ExportArgs),
 }
 
-/// Where the data come from: a built-in synthetic building or a path.
+/// Where the data come from: a built-in synthetic building, a MagPIE building in the
+/// default MagPIE folder, or a path. Every command reading data flattens it.
 #[derive(Debug, Clone, Args)]
 pub struct DataArgs {
-    /// Built-in synthetic building (sim-csl, sim-talbot, sim-loomis), or with --data pointing
-    /// to a MagPIE copy one of its buildings (csl, talbot, loomis).
+    /// Built-in synthetic building (sim-csl, sim-talbot, sim-loomis), or a MagPIE building
+    /// (csl, talbot, loomis) of the copy in --data or else in --magpie-dir.
     #[arg(long, value_name = "NAME")]
     pub building: Option<String>,
     /// A data set on disk: a MagPIE folder, ILC 2.0 floor(s), a CSV trace, or a `magcli prep` cache.
     #[arg(long, value_name = "PATH")]
     pub data: Option<PathBuf>,
-    /// Format of --data [default: auto].
+    /// Format of --data.
     #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
     pub format: String,
     /// Folder where generated synthetic buildings are cached [default: data/cache].
@@ -91,31 +96,38 @@ pub struct DataArgs {
         hide_env_values = true
     )]
     pub data_dir: Option<PathBuf>,
+    /// Where --building csl|talbot|loomis without --data looks for a MagPIE copy, laid out
+    /// as DIR/<building>/... (e.g. DIR/loomis/handheld/Output_mag1.txt) [default: data/magpie].
+    #[arg(
+        long,
+        value_name = "DIR",
+        env = "MAGLOC_MAGPIE_DIR",
+        hide_env_values = true
+    )]
+    pub magpie_dir: Option<PathBuf>,
+}
+
+impl Default for DataArgs {
+    /// No data named, format `auto`, default folders.
+    fn default() -> Self {
+        DataArgs {
+            building: None,
+            data: None,
+            format: "auto".into(),
+            data_dir: None,
+            magpie_dir: None,
+        }
+    }
 }
 
 /// `magcli info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// A data set on disk (MagPIE folder, ILC floor(s), CSV trace).
-    #[arg(long, value_name = "PATH", required_unless_present = "building")]
-    pub data: Option<PathBuf>,
-    /// Or a built-in synthetic building (sim-csl, sim-talbot, sim-loomis).
-    #[arg(long, value_name = "NAME", conflicts_with = "data")]
-    pub building: Option<String>,
-    /// Format of --data.
-    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
-    pub format: String,
+    #[command(flatten)]
+    pub source: DataArgs,
     /// Machine-readable JSON on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Folder where generated synthetic buildings are cached [default: data/cache].
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "MAGLOC_DATA_DIR",
-        hide_env_values = true
-    )]
-    pub data_dir: Option<PathBuf>,
 }
 
 /// `magcli synth`.
@@ -214,15 +226,10 @@ pub struct EvalArgs {
     /// Run directory written by `magcli train`.
     #[arg(long, value_name = "RUN_DIR")]
     pub model: PathBuf,
-    /// Evaluate on this data instead of the run's test split.
-    #[arg(long, value_name = "PATH", conflicts_with = "building")]
-    pub data: Option<PathBuf>,
-    /// Evaluate on the test split of this building (default: the run's own).
-    #[arg(long, value_name = "NAME")]
-    pub building: Option<String>,
-    /// Format of --data.
-    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
-    pub format: String,
+    // What to evaluate on [default: the run's own data and test split]: --building alone
+    // takes that building's test split (the run's split rule), --data every trace of it.
+    #[command(flatten)]
+    pub source: DataArgs,
     /// Rotation of the test data: none, fixed:AXIS:DEG or random:SIGMA_DEG[:PERIOD_S].
     #[arg(long, value_name = "SPEC", default_value = "none")]
     pub rotation: String,
@@ -239,14 +246,6 @@ pub struct EvalArgs {
     /// Machine-readable JSON on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Folder where generated synthetic buildings are cached.
-    #[arg(
-        long,
-        value_name = "DIR",
-        env = "MAGLOC_DATA_DIR",
-        hide_env_values = true
-    )]
-    pub data_dir: Option<PathBuf>,
 }
 
 /// `magcli predict`.
@@ -255,12 +254,9 @@ pub struct PredictArgs {
     /// Run directory written by `magcli train`.
     #[arg(long, value_name = "RUN_DIR")]
     pub model: PathBuf,
-    /// Data to locate (every trace); not used with --stream.
-    #[arg(long, value_name = "PATH", required_unless_present = "stream")]
-    pub data: Option<PathBuf>,
-    /// Format of --data.
-    #[arg(long, value_name = "auto|magpie|ilc|csv", default_value = "auto")]
-    pub format: String,
+    // The data to locate (every trace); not used with --stream.
+    #[command(flatten)]
+    pub source: DataArgs,
     /// Output CSV: trace, time, x, y, and the truth where known [default: stdout].
     #[arg(long, value_name = "positions.csv")]
     pub out: Option<PathBuf>,
@@ -359,4 +355,64 @@ pub struct BenchArgs {
     /// Print one JSON line (the peer-bench format).
     #[arg(long)]
     pub json: bool,
+}
+
+/// `magcli pf`.
+#[derive(Debug, Args)]
+pub struct PfArgs {
+    #[command(flatten)]
+    pub source: DataArgs,
+    /// Split by trace: `fraction:TRAIN:VAL` (the rest is test; validation traces are not
+    /// used), a manifest JSON file, or `auto` [default: fraction:0.7:0.0, or the split.json
+    /// of `--model`].
+    #[arg(long, value_name = "SPEC")]
+    pub split: Option<String>,
+    /// A trained run directory: its window predictions, with the uncertainty head's
+    /// covariance, weight the particles beside the map (its test split is used).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub model: Option<PathBuf>,
+    /// Windows of `--model` end every N samples of the trace (whole blocks for a
+    /// decimating model).
+    #[arg(long, value_name = "N", default_value_t = 50)]
+    pub cnn_stride: usize,
+    /// Multiplies the uncertainty head's standard deviation (overlapping windows have
+    /// correlated errors; > 1 trusts each one less).
+    #[arg(long, value_name = "F", default_value_t = 2.0)]
+    pub cnn_sigma_scale: f64,
+    /// Ignore the magnetic map: particles are weighted by the walkable area and `--model`'s
+    /// predictions only.
+    #[arg(long, requires = "model")]
+    pub no_map: bool,
+    /// Seed of the split and of the filter (test trace k runs with seed N + k).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub seed: u64,
+    /// Particles per trace.
+    #[arg(long, value_name = "N", default_value_t = 10_000)]
+    pub particles: usize,
+    /// Output folder: pf_metrics.json, pf_positions.csv, run.json, figures
+    /// [default: runs/pf-<data>-seed<N>].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Machine-readable JSON (the metrics) on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Figures (true path, estimates, particle clouds on the floor) for the first K test
+    /// traces: DIR/pf_trace<k>.png.
+    #[arg(long, value_name = "K", default_value_t = 3)]
+    pub trace_plots: usize,
+}
+
+/// `magcli export` (present in every build; without the `onnx` feature it exits with 2
+/// and says how to rebuild).
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Run directory written by `magcli train` (conv archs: s, xl, cnn).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub model: PathBuf,
+    /// The ONNX file to write: input [N, channels, window] raw features, output [N, 2] metres.
+    #[arg(long, value_name = "FILE")]
+    pub onnx: PathBuf,
+    /// Batch size N baked into the graph (shapes are static).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub batch: usize,
 }

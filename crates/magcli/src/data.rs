@@ -1,16 +1,19 @@
-//! Resolves `--building NAME | --data PATH` into traces: synthetic presets (generated once and
-//! cached), MagPIE / ILC / CSV readers, or a `magcli prep` cache.
+//! Resolves `--building NAME | --data PATH` ([`DataArgs`]) into traces: synthetic presets
+//! (generated once and cached), a MagPIE building in the default MagPIE folder
+//! ([`magpie_dir`]), MagPIE / ILC / CSV readers, or a `magcli prep` cache.
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use magcore::Trace;
 use magcore::io::{self, Format, ReadOptions, ReadReport};
+use magcore::split::{Split, SplitSpec};
 use magcore::synth::{self, Preset};
 use sha2::{Digest, Sha256};
 
+use crate::cli::DataArgs;
 use crate::exit::usage;
 
-/// MagPIE buildings selectable with `--building` when `--data` points to a MagPIE copy.
+/// MagPIE buildings selectable with `--building` (in `--data` or the MagPIE folder).
 pub const MAGPIE_BUILDINGS: [&str; 3] = ["csl", "talbot", "loomis"];
 /// File that marks a `magcli prep` cache folder.
 pub const PREP_MARKER: &str = "prep.json";
@@ -76,23 +79,57 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
     ))
 }
 
-/// Loads the data named by the flags.
-pub fn load(
-    building: Option<&str>,
-    data: Option<&Path>,
-    fmt: &str,
-    dir: Option<&Path>,
-) -> Result<Loaded> {
-    let fmt = format(fmt)?;
-    match (building, data) {
+/// The default folder of MagPIE copies, relative to the current directory.
+pub const MAGPIE_DIR: &str = "data/magpie";
+
+/// The folder where `--building csl|talbot|loomis` without `--data` looks:
+/// `--magpie-dir` / `$MAGLOC_MAGPIE_DIR`, else [`MAGPIE_DIR`].
+pub fn magpie_dir(flag: Option<&Path>) -> PathBuf {
+    flag.map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(MAGPIE_DIR))
+}
+
+/// The MagPIE copy holding `building` (one of [`MAGPIE_BUILDINGS`]) in the MagPIE folder
+/// ([`magpie_dir`]): the folder itself when it, or a folder right below it, has the
+/// building in its name (as the MagPIE reader infers buildings). Otherwise a usage error
+/// saying where to put the data and what else to do.
+pub fn magpie_copy(building: &str, flag: Option<&Path>) -> Result<PathBuf> {
+    let dir = magpie_dir(flag);
+    let names = |p: &Path| p.file_name().map(|n| n.to_string_lossy().to_lowercase());
+    let has = |p: &Path| names(p).is_some_and(|n| n.contains(building));
+    let below = std::fs::read_dir(&dir).into_iter().flatten().flatten();
+    if has(&dir) || below.map(|e| e.path()).any(|p| p.is_dir() && has(&p)) {
+        return Ok(dir);
+    }
+    let shown = match dir.is_relative() {
+        true => std::env::current_dir().map_or(dir.display().to_string(), |cwd| {
+            format!("{} (= {})", dir.display(), cwd.join(&dir).display())
+        }),
+        false => dir.display().to_string(),
+    };
+    Err(usage(format!(
+        "--building {building} is a MagPIE building and no copy of it is in {shown}. \
+         Put the MagPIE data there as <dir>/<building>/..., e.g. {d}/{building}/handheld/Output_mag1.txt \
+         beside Output_accel1.txt, Output_gyro1.txt and Output_gt1.txt (any folder below {d} whose \
+         name contains `{building}`; the layout of ../shared/docs/magpie-format.md), or look \
+         elsewhere with --magpie-dir DIR or MAGLOC_MAGPIE_DIR=DIR, or give --data PATH to your copy \
+         (the data set cannot be downloaded here), or use a built-in synthetic building: sim-csl, \
+         sim-talbot, sim-loomis",
+        d = dir.display()
+    )))
+}
+
+/// Loads the data named by the flags: a synthetic preset, a MagPIE building of the default
+/// MagPIE folder, or `--data` (a prep cache or a data set, optionally one building of it).
+pub fn load(src: &DataArgs) -> Result<Loaded> {
+    let fmt = format(&src.format)?;
+    match (src.building.as_deref(), src.data.as_deref()) {
+        (Some(b), None) if MAGPIE_BUILDINGS.contains(&b) => {
+            let dir = magpie_copy(b, src.magpie_dir.as_deref())?;
+            load_path(&dir, Some(b), fmt)
+        }
         (Some(b), None) => {
-            if MAGPIE_BUILDINGS.contains(&b) {
-                return Err(usage(format!(
-                    "--building {b} is a MagPIE building: also give --data PATH to your MagPIE copy \
-                     (it cannot be downloaded here), or use a synthetic preset: sim-csl, sim-talbot, sim-loomis"
-                )));
-            }
-            let (traces, fingerprint) = synth_traces(b, None, &data_dir(dir))?;
+            let (traces, fingerprint) = synth_traces(b, None, &data_dir(src.data_dir.as_deref()))?;
             Ok(Loaded {
                 traces,
                 label: b.to_string(),
@@ -102,59 +139,74 @@ pub fn load(
                 manifest: None,
             })
         }
-        (b, Some(path)) => {
-            if !path.exists() {
-                return Err(usage(format!(
-                    "--data {}: no such file or directory",
-                    path.display()
-                )));
-            }
-            if path.join(PREP_MARKER).exists() {
-                let traces = magcore::cache::read_traces(&path.join("traces.trc"))?;
-                let manifest = path.join("split.json");
-                let label = label_of(path);
-                let dataset = traces
-                    .first()
-                    .map(|t| t.meta.dataset.clone())
-                    .unwrap_or_default();
-                return finish(
-                    traces,
-                    label,
-                    dataset,
-                    ReadReport::default(),
-                    manifest.exists().then_some(manifest),
-                );
-            }
-            let pb = crate::progress::spinner(&format!("reading {}", path.display()));
-            let opts = ReadOptions {
-                format: fmt,
-                ..ReadOptions::default()
-            };
-            let set =
-                io::read(path, &opts).with_context(|| format!("reading {}", path.display()))?;
-            pb.finish_and_clear();
-            let mut traces = set.traces;
-            let mut label = label_of(path);
-            if let Some(b) = b {
-                traces.retain(|t| t.meta.building.eq_ignore_ascii_case(b));
-                if traces.is_empty() {
-                    return Err(usage(format!(
-                        "--building {b}: no trace of that building in {}",
-                        path.display()
-                    )));
-                }
-                label = b.to_string();
-            }
-            if traces.is_empty() {
-                return Err(usage(format!("{}: no usable trace found", path.display())));
-            }
-            let dataset = traces
-                .first()
-                .map(|t| t.meta.dataset.clone())
-                .unwrap_or_default();
-            finish(traces, label, dataset, set.report, None)
-        }
+        (b, Some(path)) => load_path(path, b, fmt),
         (None, None) => Err(usage("give --building NAME or --data PATH")),
+    }
+}
+
+/// Loads a prep cache or reads a data set, keeping only `building`'s traces when given.
+fn load_path(path: &Path, building: Option<&str>, fmt: Format) -> Result<Loaded> {
+    if !path.exists() {
+        return Err(usage(format!(
+            "--data {}: no such file or directory",
+            path.display()
+        )));
+    }
+    if path.join(PREP_MARKER).exists() {
+        let traces = magcore::cache::read_traces(&path.join("traces.trc"))?;
+        let manifest = path.join("split.json");
+        return finish(
+            traces,
+            label_of(path),
+            ReadReport::default(),
+            manifest.exists().then_some(manifest),
+        );
+    }
+    let pb = crate::progress::spinner(&format!("reading {}", path.display()));
+    let opts = ReadOptions {
+        format: fmt,
+        ..ReadOptions::default()
+    };
+    let set = io::read(path, &opts).with_context(|| format!("reading {}", path.display()))?;
+    pb.finish_and_clear();
+    let mut traces = set.traces;
+    let mut label = label_of(path);
+    if let Some(b) = building {
+        traces.retain(|t| t.meta.building.eq_ignore_ascii_case(b));
+        if traces.is_empty() {
+            return Err(usage(format!(
+                "--building {b}: no trace of that building in {}",
+                path.display()
+            )));
+        }
+        label = b.to_string();
+    }
+    if traces.is_empty() {
+        return Err(usage(format!("{}: no usable trace found", path.display())));
+    }
+    finish(traces, label, set.report, None)
+}
+
+impl Loaded {
+    /// The trace ids (as the pipeline names traces), in order.
+    pub fn ids(&self) -> Vec<String> {
+        self.traces
+            .iter()
+            .map(|t| magcore::pipeline::trace_id(&t.meta))
+            .collect()
+    }
+
+    /// The split named by `spec` (see [`SplitSpec`]; `auto` uses a manifest that came with
+    /// the data), `ids` the trace ids.
+    pub fn split(&self, spec: &str, ids: &[String], seed: u64) -> Result<Split> {
+        let spec: SplitSpec = spec.parse()?;
+        Ok(Split::from_spec(
+            &spec,
+            &self.traces,
+            ids,
+            self.manifest.as_deref(),
+            seed,
+        )?)
     }
 }
 
@@ -169,11 +221,14 @@ fn label_of(path: &Path) -> String {
 fn finish(
     traces: Vec<Trace>,
     label: String,
-    dataset: String,
     report: ReadReport,
     manifest: Option<PathBuf>,
 ) -> Result<Loaded> {
     let fingerprint = fingerprint(&traces)?;
+    let dataset = traces
+        .first()
+        .map(|t| t.meta.dataset.clone())
+        .unwrap_or_default();
     Ok(Loaded {
         traces,
         label,

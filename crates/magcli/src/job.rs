@@ -1,20 +1,19 @@
-//! A training job with every setting resolved (flags over TOML file over defaults). It is
-//! written to `run.json` and read back by `--resume`, sweeps and `eval`.
-use std::path::PathBuf;
+//! A training job with every setting resolved (given settings over TOML file over defaults),
+//! independent of clap: commands fill [`TrainOverrides`] from their flags. It is written to
+//! `job.json` (and `run.json`) and read back by `--resume`, sweeps and `eval`.
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
-use magcore::gravity::GravityConfig;
 use magcore::pipeline::{Pipeline, Prepared};
 use magcore::rotation::{RotationMode, RotationSpec};
-use magcore::split::Split;
 use magcore::window::WindowConfig;
 use magnet_model::Arch;
 use magnet_model::train::TrainConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::cli::TrainArgs;
-use crate::data::{self, Loaded};
+use crate::cli::DataArgs;
+use crate::data::{self, Loaded, MAGPIE_BUILDINGS};
 use crate::exit::usage;
 use crate::settings::{ExperimentFile, parse};
 
@@ -25,6 +24,39 @@ pub const DEFAULT_EPOCHS: usize = 25;
 /// Default stride of training windows (0.4 s): overlapping windows 10 samples apart add
 /// little but time on a 2-core CPU.
 pub const DEFAULT_TRAIN_STRIDE: usize = 20;
+
+/// Name of the resolved job inside a run directory.
+pub const JOB_FILE: &str = "job.json";
+
+/// The settings given for one training (flags, a sweep's grid); `None` = not given, so the
+/// experiment file's value or the default applies.
+#[derive(Debug, Clone, Default)]
+pub struct TrainOverrides {
+    /// Where the data come from.
+    pub source: DataArgs,
+    /// TOML experiment file.
+    pub config: Option<PathBuf>,
+    /// `inv` or `raw`.
+    pub features: Option<String>,
+    /// `s`, `xl`, `cnn` or `lstm`.
+    pub model: Option<String>,
+    /// Maximum epochs.
+    pub epochs: Option<usize>,
+    /// Rotation spec of the training data.
+    pub train_rotation: Option<String>,
+    /// Redraw random training rotations every epoch.
+    pub redraw_rotation: bool,
+    /// Seed of split, initialisation and shuffling.
+    pub seed: Option<u64>,
+    /// Batch size.
+    pub batch_size: Option<usize>,
+    /// Learning rate.
+    pub lr: Option<f64>,
+    /// Stride of the training windows (samples).
+    pub stride: Option<usize>,
+    /// Average the features over blocks of this many samples.
+    pub decimate: Option<usize>,
+}
 
 /// Everything a training run needs, resolved.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -49,15 +81,23 @@ pub struct TrainJob {
 }
 
 impl TrainJob {
-    /// Resolves flags over the experiment file over defaults.
-    pub fn resolve(a: &TrainArgs) -> Result<TrainJob> {
+    /// Resolves the given settings over the experiment file over defaults. A MagPIE
+    /// building without a data path resolves to the MagPIE folder holding it
+    /// ([`data::magpie_copy`]), so the job names its data.
+    pub fn resolve(a: &TrainOverrides) -> Result<TrainJob> {
         let f = ExperimentFile::load_opt(a.config.as_deref())?;
         let building = a.source.building.clone().or(f.building.clone());
-        let data = a.source.data.clone().or(f.data.clone());
-        if building.is_none() && data.is_none() {
-            return Err(usage(
-                "give --building NAME or --data PATH (or set them in --config)",
-            ));
+        let mut data = a.source.data.clone().or(f.data.clone());
+        match (&building, &data) {
+            (None, None) => {
+                return Err(usage(
+                    "give --building NAME or --data PATH (or set them in --config)",
+                ));
+            }
+            (Some(b), None) if MAGPIE_BUILDINGS.contains(&b.as_str()) => {
+                data = Some(data::magpie_copy(b, a.source.magpie_dir.as_deref())?);
+            }
+            _ => {}
         }
         let format = if a.source.format != "auto" {
             a.source.format.clone()
@@ -71,41 +111,8 @@ impl TrainJob {
                 .or(f.features.as_deref())
                 .unwrap_or("inv"),
         )?;
-        let arch: Arch = parse(
-            "--model",
-            a.model.as_deref().or(f.model.as_deref()).unwrap_or("s"),
-        )?;
-        let mut t = TrainConfig::new(arch);
-        t.layers = f.layers.clone();
-        t.epochs = a.epochs.or(f.epochs).unwrap_or(DEFAULT_EPOCHS);
-        t.batch_size = a.batch_size.or(f.batch_size).unwrap_or(t.batch_size);
-        t.lr = a.lr.or(f.lr).unwrap_or(t.lr);
-        t.weight_decay = f.weight_decay.unwrap_or(t.weight_decay);
-        t.patience = f.patience.unwrap_or(t.patience);
-        t.seed = a.seed.or(f.seed).unwrap_or(0);
-        t.window = WindowConfig {
-            len: f.window.unwrap_or(200),
-            stride: a.stride.or(f.stride).unwrap_or(DEFAULT_TRAIN_STRIDE),
-        };
-        t.train_rotation = parse::<RotationSpec>(
-            "--train-rotation",
-            a.train_rotation
-                .as_deref()
-                .or(f.train_rotation.as_deref())
-                .unwrap_or("none"),
-        )?;
-        t.rotation_redraw = a.redraw_rotation || f.redraw_rotation.unwrap_or(false);
-        t.max_train_windows = f.max_train_windows;
-        t.check().map_err(|e| usage(e.to_string()))?;
-        let pipeline = Pipeline {
-            features,
-            gravity: f.gravity.unwrap_or_else(GravityConfig::default),
-            rotation_mode: RotationMode::MagAndGravity,
-            decimate: a.decimate.or(f.decimate).unwrap_or(1),
-        };
-        if pipeline.decimate == 0 {
-            return Err(usage("--decimate must be at least 1 (1 = no decimation)"));
-        }
+        let train = resolve_train(a, &f)?;
+        let pipeline = resolve_pipeline(features, a, &f)?;
         Ok(TrainJob {
             building,
             data,
@@ -114,18 +121,37 @@ impl TrainJob {
             split: f.split.clone().unwrap_or_else(|| "auto".into()),
             test_stride: f.test_stride.unwrap_or(DEFAULT_TEST_STRIDE),
             pipeline,
-            train: t,
+            train,
         })
+    }
+
+    /// Reads the job of a run directory written by `magcli train` (`what` names the flag
+    /// that named the folder, for the error).
+    pub fn read(dir: &Path, what: &str) -> Result<TrainJob> {
+        let path = dir.join(JOB_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            usage(format!(
+                "{what} {}: not a run directory of magcli train ({JOB_FILE}: {e})",
+                dir.display()
+            ))
+        })?;
+        serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))
+    }
+
+    /// Where the job's data come from.
+    pub fn source(&self) -> DataArgs {
+        DataArgs {
+            building: self.building.clone(),
+            data: self.data.clone(),
+            format: self.format.clone(),
+            data_dir: self.data_dir.clone(),
+            magpie_dir: None,
+        }
     }
 
     /// Loads the job's data.
     pub fn load(&self) -> Result<Loaded> {
-        data::load(
-            self.building.as_deref(),
-            self.data.as_deref(),
-            &self.format,
-            self.data_dir.as_deref(),
-        )
+        data::load(&self.source())
     }
 
     /// A default run directory name.
@@ -135,6 +161,55 @@ impl TrainJob {
             self.pipeline.features, self.train.arch, self.train.seed
         ))
     }
+}
+
+/// The training settings: network, optimiser, windows, rotation, seed.
+fn resolve_train(a: &TrainOverrides, f: &ExperimentFile) -> Result<TrainConfig> {
+    let arch: Arch = parse(
+        "--model",
+        a.model.as_deref().or(f.model.as_deref()).unwrap_or("s"),
+    )?;
+    let mut t = TrainConfig::new(arch);
+    t.layers = f.layers.clone();
+    t.epochs = a.epochs.or(f.epochs).unwrap_or(DEFAULT_EPOCHS);
+    t.batch_size = a.batch_size.or(f.batch_size).unwrap_or(t.batch_size);
+    t.lr = a.lr.or(f.lr).unwrap_or(t.lr);
+    t.weight_decay = f.weight_decay.unwrap_or(t.weight_decay);
+    t.patience = f.patience.unwrap_or(t.patience);
+    t.seed = a.seed.or(f.seed).unwrap_or(0);
+    t.window = WindowConfig {
+        len: f.window.unwrap_or(200),
+        stride: a.stride.or(f.stride).unwrap_or(DEFAULT_TRAIN_STRIDE),
+    };
+    t.train_rotation = parse::<RotationSpec>(
+        "--train-rotation",
+        a.train_rotation
+            .as_deref()
+            .or(f.train_rotation.as_deref())
+            .unwrap_or("none"),
+    )?;
+    t.rotation_redraw = a.redraw_rotation || f.redraw_rotation.unwrap_or(false);
+    t.max_train_windows = f.max_train_windows;
+    t.check().map_err(|e| usage(e.to_string()))?;
+    Ok(t)
+}
+
+/// The feature pipeline of `features`: gravity, decimation.
+fn resolve_pipeline(
+    features: FeatureSet,
+    a: &TrainOverrides,
+    f: &ExperimentFile,
+) -> Result<Pipeline> {
+    let pipeline = Pipeline {
+        features,
+        gravity: f.gravity.unwrap_or_default(),
+        rotation_mode: RotationMode::MagAndGravity,
+        decimate: a.decimate.or(f.decimate).unwrap_or(1),
+    };
+    if pipeline.decimate == 0 {
+        return Err(usage("--decimate must be at least 1 (1 = no decimation)"));
+    }
+    Ok(pipeline)
 }
 
 /// Prepares every trace (gravity once per trace).
@@ -150,53 +225,4 @@ pub fn prepare(pipeline: &Pipeline, loaded: &Loaded) -> Result<Vec<Prepared>> {
         .collect::<magcore::Result<Vec<_>>>()?;
     pb.finish_and_clear();
     Ok(out)
-}
-
-/// The split of a job: a manifest from the data or the spec, the MagPIE rule for MagPIE
-/// data, else 70 % / 15 % / 15 % of the traces by seed.
-pub fn split(spec: &str, loaded: &Loaded, ids: &[String], seed: u64) -> Result<Split> {
-    let manifest = match spec {
-        "auto" => loaded.manifest.clone(),
-        s if s.starts_with("fraction:") => None,
-        path => Some(PathBuf::from(path)),
-    };
-    if let Some(m) = manifest {
-        let text = std::fs::read_to_string(&m)
-            .map_err(|e| usage(format!("split manifest {}: {e}", m.display())))?;
-        return Ok(Split::from_manifest(&text, ids, &m)?);
-    }
-    if let Some(rest) = spec.strip_prefix("fraction:") {
-        let parts: Vec<&str> = rest.split(':').collect();
-        let (tr, va) = match parts.as_slice() {
-            [a, b] => (
-                parse::<f64>("split train fraction", a)?,
-                parse::<f64>("split val fraction", b)?,
-            ),
-            _ => {
-                return Err(usage(format!(
-                    "split `{spec}`: expected fraction:TRAIN:VAL, e.g. fraction:0.7:0.15"
-                )));
-            }
-        };
-        return Ok(Split::by_fraction(ids.len(), tr, va, seed)?);
-    }
-    if loaded.dataset == "magpie" {
-        let keys: Vec<(Option<bool>, u32)> = loaded
-            .traces
-            .iter()
-            .map(|t| {
-                (
-                    t.meta.live_loads,
-                    t.meta
-                        .trial
-                        .split(['.', '-', '_'])
-                        .next()
-                        .and_then(|n| n.parse().ok())
-                        .unwrap_or(0),
-                )
-            })
-            .collect();
-        return Ok(Split::magpie_rule(&keys));
-    }
-    Ok(Split::by_fraction(ids.len(), 0.7, 0.15, seed)?)
 }

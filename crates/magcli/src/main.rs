@@ -15,6 +15,7 @@ mod plot;
 mod progress;
 mod rundir;
 mod settings;
+mod training;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();

@@ -3,9 +3,11 @@
 //! few instants (PNG).
 use std::path::Path;
 
-use anyhow::{Result, anyhow};
+use anyhow::{Context, Result, anyhow};
 use magcore::floorplan::WalkableGrid;
 use plotters::prelude::*;
+
+use crate::plot::{MetreChart, metre_axes, plot_err};
 
 /// Most particles drawn per cloud (a random-free, evenly strided subset).
 const MAX_CLOUD_POINTS: usize = 1500;
@@ -170,52 +172,68 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
-    let err = |e: &dyn std::fmt::Debug| anyhow!("drawing {}: {e:?}", path.display());
     let root = BitMapBackend::new(path, (w_px.max(300), h_px.max(300))).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(&fig.title, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(x0..x2, y0..y1)
-        .map_err(|e| err(&e))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .draw()
-        .map_err(|e| err(&e))?;
-    // The floor plan, lightened so that what is drawn over it stays readable.
-    if let Some(img) = fig.floor_image {
-        let (cw, chh) = (img.size_m[0] / img.nx as f64, img.size_m[1] / img.ny as f64);
-        let light = |v: u8| 255 - (255 - v) / 2;
+    let drawn = (|| -> Result<()> {
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&fig.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(x0..x2, y0..y1)
+            .map_err(plot_err)?;
+        metre_axes(&mut chart)?;
+        if let Some(img) = fig.floor_image {
+            draw_floor_image(&mut chart, img)?;
+        }
+        draw_walkable(&mut chart, fig.walkable, fig.floor_image.is_some())?;
+        draw_clouds(&mut chart, fig.clouds)?;
+        draw_paths(&mut chart, fig)?;
         chart
-            .draw_series(img.rgb.iter().enumerate().map(|(i, c)| {
-                let (cx, cy) = ((i % img.nx) as f64, (i / img.nx) as f64);
-                let top = img.size_m[1] - cy * chh;
-                Rectangle::new(
-                    [(cx * cw, top - chh), ((cx + 1.0) * cw, top)],
-                    RGBColor(light(c.0), light(c.1), light(c.2)).filled(),
-                )
-            }))
-            .map_err(|e| err(&e))?;
-    }
-    // Background: walkable cells, merged into runs along x.
-    let g = fig.walkable;
-    let grey = if fig.floor_image.is_some() {
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)
+    })();
+    drawn.with_context(|| format!("drawing {}", path.display()))
+}
+
+/// The floor plan, lightened so that what is drawn over it stays readable.
+fn draw_floor_image(chart: &mut MetreChart, img: &FloorImage) -> Result<()> {
+    let (cw, chh) = (img.size_m[0] / img.nx as f64, img.size_m[1] / img.ny as f64);
+    let light = |v: u8| 255 - (255 - v) / 2;
+    chart
+        .draw_series(img.rgb.iter().enumerate().map(|(i, c)| {
+            let (cx, cy) = ((i % img.nx) as f64, (i / img.nx) as f64);
+            let top = img.size_m[1] - cy * chh;
+            Rectangle::new(
+                [(cx * cw, top - chh), ((cx + 1.0) * cw, top)],
+                RGBColor(light(c.0), light(c.1), light(c.2)).filled(),
+            )
+        }))
+        .map_err(plot_err)?;
+    Ok(())
+}
+
+/// Background: walkable cells, merged into runs along x (see-through over a floor plan).
+fn draw_walkable(chart: &mut MetreChart, g: &WalkableGrid, over_plan: bool) -> Result<()> {
+    let grey = if over_plan {
         RGBColor(150, 200, 150).mix(0.45)
     } else {
         RGBColor(222, 222, 222).mix(1.0)
     };
+    let walkable = |i: usize, j: usize| g.cells.get(j * g.nx + i).copied().unwrap_or(false);
     let mut runs = Vec::new();
     for j in 0..g.ny {
         let mut i = 0;
         while i < g.nx {
-            if g.cells.get(j * g.nx + i).copied().unwrap_or(false) {
+            if walkable(i, j) {
                 let start = i;
-                while i < g.nx && g.cells.get(j * g.nx + i).copied().unwrap_or(false) {
+                while i < g.nx && walkable(i, j) {
                     i += 1;
                 }
                 let (ya, yb) = (g.y0 + j as f64 * g.cell_m, g.y0 + (j + 1) as f64 * g.cell_m);
@@ -233,12 +251,16 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
     }
     chart
         .draw_series(runs)
-        .map_err(|e| err(&e))?
+        .map_err(plot_err)?
         .label("walkable (training positions + 3 m)")
         .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], grey.filled()));
-    // Particle clouds, early to late.
-    let n = fig.clouds.len();
-    for (k, (t, cloud)) in fig.clouds.iter().enumerate() {
+    Ok(())
+}
+
+/// Particle clouds, early to late.
+fn draw_clouds(chart: &mut MetreChart, clouds: &[(f64, Vec<[f64; 2]>)]) -> Result<()> {
+    let n = clouds.len();
+    for (k, (t, cloud)) in clouds.iter().enumerate() {
         let c = cloud_color(k, n);
         let stride = cloud.len().div_ceil(MAX_CLOUD_POINTS).max(1);
         chart
@@ -248,10 +270,15 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
                     .step_by(stride)
                     .map(|p| Circle::new((p[0], p[1]), 1, c.mix(0.6).filled())),
             )
-            .map_err(|e| err(&e))?
+            .map_err(plot_err)?
             .label(format!("particles at {t:.0} s"))
             .legend(move |(x, y)| Circle::new((x + 7, y), 3, c.filled()));
     }
+    Ok(())
+}
+
+/// The true path, both estimates and the true start.
+fn draw_paths(chart: &mut MetreChart, fig: &PfFigure) -> Result<()> {
     let line = |pts: &[[f64; 2]]| pts.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
     let paths: [(&[[f64; 2]], RGBColor, &str); 3] = [
         (fig.truth, BLACK, "true path"),
@@ -264,7 +291,7 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
                 line(pts),
                 c.stroke_width(2),
             )))
-            .map_err(|e| err(&e))?
+            .map_err(plot_err)?
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
     }
@@ -275,19 +302,10 @@ pub fn draw(path: &Path, fig: &PfFigure) -> Result<()> {
                 6,
                 BLACK.stroke_width(2),
             )))
-            .map_err(|e| err(&e))?
+            .map_err(plot_err)?
             .label("true start")
             .legend(|(x, y)| Cross::new((x + 7, y), 4, BLACK.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))?;
     Ok(())
 }
 

@@ -5,6 +5,7 @@ use std::sync::Once;
 
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 static FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
@@ -187,13 +188,28 @@ pub(crate) fn ramp(stops: &[(f64, f64, f64)], t: f64) -> RGBColor {
     )
 }
 
-/// A PNG map of |B| at hand height over the building, corridors outlined, walks drawn.
-pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()> {
-    register_font();
-    let b = &data.building;
-    let [w, h] = b.footprint_m;
-    let res = 0.25;
-    let (nx, ny, grid) = data.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
+/// A bitmap chart with metres on both axes (floors, maps).
+pub(crate) type MetreChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A plotters error as an [`anyhow::Error`] (plotters' errors are only `Debug` here).
+pub(crate) fn plot_err(e: impl std::fmt::Debug) -> anyhow::Error {
+    anyhow!("{e:?}")
+}
+
+/// Axes `x (m)` and `y (m)`, without a mesh.
+pub(crate) fn metre_axes(chart: &mut MetreChart) -> Result<()> {
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(plot_err)
+}
+
+/// The colour range of a map: the 2nd and 98th percentiles of its finite values.
+fn colour_range(grid: &[f64]) -> (f64, f64) {
     let mut sorted: Vec<f64> = grid.iter().copied().filter(|v| v.is_finite()).collect();
     sorted.sort_by(f64::total_cmp);
     let lo = sorted.get(sorted.len() / 50).copied().unwrap_or(0.0);
@@ -202,13 +218,24 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
         .copied()
         .unwrap_or(1.0)
         .max(lo + 1e-6);
+    (lo, hi)
+}
+
+/// A PNG map of |B| at hand height over the building, corridors outlined, walks drawn.
+pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()> {
+    register_font();
+    let b = &data.building;
+    let [w, h] = b.footprint_m;
+    let res = 0.25;
+    let (nx, ny, grid) = data.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
+    let (lo, hi) = colour_range(&grid);
     let px = 12.0; // pixels per metre
     let (iw, ih) = ((w * px) as u32 + 150, (h * px) as u32 + 90);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
     let root = BitMapBackend::new(path, (iw, ih)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e:?}"))?;
+    root.fill(&WHITE).map_err(plot_err)?;
     let (main, bar) = root.split_horizontally(iw - 90);
     let mut chart = ChartBuilder::on(&main)
         .caption(
@@ -219,14 +246,8 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
         .x_label_area_size(30)
         .y_label_area_size(40)
         .build_cartesian_2d(0.0..w, 0.0..h)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .draw()
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .map_err(plot_err)?;
+    metre_axes(&mut chart)?;
     chart
         .draw_series(
             (0..ny)
@@ -238,7 +259,19 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
                     Rectangle::new([(x, y), (x + res, y + res)], c.mix(0.55).filled())
                 }),
         )
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .map_err(plot_err)?;
+    draw_building(&mut chart, data)?;
+    colour_bar(&bar, lo, hi)?;
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+/// Corridor outlines, the walks and the landmarks (columns, elevators, stairs) with a legend.
+fn draw_building<'a, 'b: 'a>(
+    chart: &mut MetreChart<'a, 'b>,
+    data: &magcore::synth::SynthData,
+) -> Result<()> {
+    let b = &data.building;
     for c in &b.corridors {
         let (p, q) = (b.nodes[c.a], b.nodes[c.b]);
         let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
@@ -256,7 +289,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
                 poly,
                 BLACK.stroke_width(1),
             )))
-            .map_err(|e| anyhow!("{e:?}"))?;
+            .map_err(plot_err)?;
     }
     for (k, t) in data.traces.iter().enumerate() {
         let pts: Vec<(f64, f64)> = t.pos_m.iter().step_by(5).map(|p| (p[0], p[1])).collect();
@@ -265,7 +298,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
                 pts,
                 palette(k + 3).mix(0.8).stroke_width(1),
             )))
-            .map_err(|e| anyhow!("{e:?}"))?;
+            .map_err(plot_err)?;
     }
     for (pts, color, label) in [
         (&b.columns, BLACK, "column"),
@@ -277,7 +310,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
                 pts.iter()
                     .map(|p| Cross::new((p[0], p[1]), 3, color.stroke_width(2))),
             )
-            .map_err(|e| anyhow!("{e:?}"))?
+            .map_err(plot_err)?
             .label(label)
             .legend(move |(x, y)| Cross::new((x, y), 3, color.stroke_width(2)));
     }
@@ -286,22 +319,25 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    // Colour bar.
+        .map_err(plot_err)
+}
+
+/// The colour bar of a map, `lo..hi` µT.
+fn colour_bar(area: &DrawingArea<BitMapBackend, Shift>, lo: f64, hi: f64) -> Result<()> {
     let steps = 50;
-    let mut cb = ChartBuilder::on(&bar)
+    let mut cb = ChartBuilder::on(area)
         .margin_top(40)
         .margin_bottom(40)
         .y_label_area_size(45)
         .build_cartesian_2d(0.0..1.0, lo..hi)
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .map_err(plot_err)?;
     cb.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
         .y_desc("µT")
         .label_style(("sans-serif", 14))
         .draw()
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .map_err(plot_err)?;
     cb.draw_series((0..steps).map(|s| {
         let a = lo + (hi - lo) * s as f64 / steps as f64;
         let b2 = lo + (hi - lo) * (s + 1) as f64 / steps as f64;
@@ -310,8 +346,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
             colormap(s as f64 / steps as f64).mix(0.55).filled(),
         )
     }))
-    .map_err(|e| anyhow!("{e:?}"))?;
-    root.present().map_err(|e| anyhow!("{e:?}"))?;
+    .map_err(plot_err)?;
     Ok(())
 }
 

@@ -1,13 +1,15 @@
 //! `magcli eval`: the test metrics of a trained model, optionally on other data or rotated.
+use std::path::Path;
+
 use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
+use magcore::pipeline::Prepared;
 use magcore::rotation::RotationSpec;
 use magnet_model::Localizer;
 use magnet_model::uncertainty::HeadFitConfig;
 use serde_json::json;
 
-use crate::cli::EvalArgs;
-use crate::commands::train::JOB_FILE;
+use crate::cli::{DataArgs, EvalArgs};
 use crate::evaluate;
 use crate::exit::usage;
 use crate::job::{self, TrainJob};
@@ -28,46 +30,33 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         loc.check_features(parse::<FeatureSet>("--features", f)?)?;
     }
     let rot: RotationSpec = parse("--rotation", &a.rotation)?;
-    let text = std::fs::read_to_string(a.model.join(JOB_FILE)).map_err(|e| {
-        usage(format!(
-            "--model {}: no {JOB_FILE} ({e}); was it written by magcli train?",
-            a.model.display()
-        ))
-    })?;
-    let mut job: TrainJob =
-        serde_json::from_str(&text).with_context(|| format!("reading {JOB_FILE}"))?;
-    if a.data_dir.is_some() {
-        job.data_dir = a.data_dir.clone();
+    let mut job = TrainJob::read(&a.model, "--model")?;
+    if a.source.data_dir.is_some() {
+        job.data_dir = a.source.data_dir.clone();
     }
     let pipeline = *loc.pipeline();
-    let (test, train, label) = if let Some(path) = &a.data {
-        let loaded = crate::data::load(None, Some(path), &a.format, job.data_dir.as_deref())?;
+    let (test, train, label) = if a.source.data.is_some() {
+        let source = DataArgs {
+            data_dir: job.data_dir.clone(),
+            ..a.source.clone()
+        };
+        let loaded = crate::data::load(&source)?;
         (job::prepare(&pipeline, &loaded)?, None, loaded.label)
     } else {
-        if let Some(b) = &a.building {
+        if let Some(b) = &a.source.building {
             job.building = Some(b.clone());
         }
-        let loaded = job.load()?;
+        let mut source = job.source();
+        source.magpie_dir = a.source.magpie_dir.clone();
+        let loaded = crate::data::load(&source)?;
         let prepared = job::prepare(&pipeline, &loaded)?;
         let ids: Vec<String> = prepared.iter().map(|p| p.id.clone()).collect();
-        let split = job::split(&job.split, &loaded, &ids, job.train.seed)?;
-        let test = split.test.iter().map(|&i| prepared[i].clone()).collect();
-        let train: Vec<_> = split.train.iter().map(|&i| prepared[i].clone()).collect();
+        let split = loaded.split(&job.split, &ids, job.train.seed)?;
+        let part = |idx: &[usize]| -> Vec<_> { idx.iter().map(|&i| prepared[i].clone()).collect() };
         if a.fit_uncertainty {
-            let val: Vec<_> = split.val.iter().map(|&i| prepared[i].clone()).collect();
-            let set = pipeline.sequences(&val, &RotationSpec::None, 0)?;
-            let refs = set.windows(job.train.window, None);
-            if refs.is_empty() {
-                return Err(usage(format!(
-                    "--fit-uncertainty: the run's split has no validation window ({} validation traces)",
-                    val.len()
-                )));
-            }
-            let head = loc.fit_uncertainty(&set, &refs, HeadFitConfig::default())?;
-            head.save(&a.model)?;
-            loc = loc.with_uncertainty(Some(head))?;
+            loc = fit_uncertainty(loc, &job, &part(&split.val), &a.model)?;
         }
-        (test, Some(train), loaded.label)
+        (part(&split.test), Some(part(&split.train)), loaded.label)
     };
     let ev = evaluate::evaluate(&loc, &test, &rot, a.seed, job.test_stride)?;
     let mean_guess = match &train {
@@ -122,4 +111,25 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Fits the uncertainty head on the validation traces `val`, writes it into the run
+/// directory and returns the network with it.
+fn fit_uncertainty(
+    loc: Localizer,
+    job: &TrainJob,
+    val: &[Prepared],
+    run_dir: &Path,
+) -> Result<Localizer> {
+    let set = loc.pipeline().sequences(val, &RotationSpec::None, 0)?;
+    let refs = set.windows(job.train.window, None);
+    if refs.is_empty() {
+        return Err(usage(format!(
+            "--fit-uncertainty: the run's split has no validation window ({} validation traces)",
+            val.len()
+        )));
+    }
+    let head = loc.fit_uncertainty(&set, &refs, HeadFitConfig::default())?;
+    head.save(run_dir)?;
+    Ok(loc.with_uncertainty(Some(head))?)
 }

@@ -1,22 +1,7 @@
 //! `magcli export`: ONNX export of a trained network (needs the cargo feature `onnx`).
-use std::path::PathBuf;
-
 use anyhow::Result;
-use clap::Args;
 
-/// `magcli export`.
-#[derive(Debug, Args)]
-pub struct ExportArgs {
-    /// Run directory written by `magcli train` (conv archs: s, xl, cnn).
-    #[arg(long, value_name = "RUN_DIR")]
-    pub model: PathBuf,
-    /// The ONNX file to write: input [N, channels, window] raw features, output [N, 2] metres.
-    #[arg(long, value_name = "FILE")]
-    pub onnx: PathBuf,
-    /// Batch size N baked into the graph (shapes are static).
-    #[arg(long, value_name = "N", default_value_t = 1)]
-    pub batch: usize,
-}
+use crate::cli::ExportArgs;
 
 /// Runs `magcli export`.
 #[cfg(feature = "onnx")]

@@ -7,12 +7,7 @@ use crate::data;
 
 /// Runs `magcli info`.
 pub fn run(a: &InfoArgs) -> Result<()> {
-    let loaded = data::load(
-        a.building.as_deref(),
-        a.data.as_deref(),
-        &a.format,
-        a.data_dir.as_deref(),
-    )?;
+    let loaded = data::load(&a.source)?;
     let s = summarize(&loaded.traces);
     if a.json {
         let mut v = serde_json::to_value(&s)?;

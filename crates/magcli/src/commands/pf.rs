@@ -4,118 +4,32 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use clap::Args;
 use magcore::Trace;
-use magcore::particle::{EvalConfig, Localisation, ParticleConfig, WindowFix, evaluate_traces};
-use magcore::pipeline::trace_id;
+use magcore::particle::{
+    EvalConfig, EvalSummary, Floor, Localisation, ParticleConfig, WindowFix, evaluate_traces,
+};
+use magcore::split::Split;
 use magnet_model::Localizer;
 use serde_json::json;
 
-use crate::cli::DataArgs;
+use crate::cli::PfArgs;
 use crate::exit::usage;
 use crate::pfplot::FloorImage;
-use crate::{data, job, pfplot, rundir};
-
-/// `magcli pf`.
-#[derive(Debug, Args)]
-pub struct PfArgs {
-    #[command(flatten)]
-    pub source: DataArgs,
-    /// Split by trace: `fraction:TRAIN:VAL` (the rest is test; validation traces are not
-    /// used), a manifest JSON file, or `auto` [default: fraction:0.7:0.0, or the split.json
-    /// of `--model`].
-    #[arg(long, value_name = "SPEC")]
-    pub split: Option<String>,
-    /// A trained run directory: its window predictions, with the uncertainty head's
-    /// covariance, weight the particles beside the map (its test split is used).
-    #[arg(long, value_name = "RUN_DIR")]
-    pub model: Option<PathBuf>,
-    /// Windows of `--model` end every N samples of the trace (whole blocks for a
-    /// decimating model).
-    #[arg(long, value_name = "N", default_value_t = 50)]
-    pub cnn_stride: usize,
-    /// Multiplies the uncertainty head's standard deviation (overlapping windows have
-    /// correlated errors; > 1 trusts each one less).
-    #[arg(long, value_name = "F", default_value_t = 2.0)]
-    pub cnn_sigma_scale: f64,
-    /// Ignore the magnetic map: particles are weighted by the walkable area and `--model`'s
-    /// predictions only.
-    #[arg(long, requires = "model")]
-    pub no_map: bool,
-    /// Seed of the split and of the filter (test trace k runs with seed N + k).
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    pub seed: u64,
-    /// Particles per trace.
-    #[arg(long, value_name = "N", default_value_t = 10_000)]
-    pub particles: usize,
-    /// Output folder: pf_metrics.json, pf_positions.csv, run.json, figures
-    /// [default: runs/pf-<data>-seed<N>].
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-    /// Machine-readable JSON (the metrics) on stdout.
-    #[arg(long)]
-    pub json: bool,
-    /// Figures (true path, estimates, particle clouds on the floor) for the first K test
-    /// traces: DIR/pf_trace<k>.png.
-    #[arg(long, value_name = "K", default_value_t = 3)]
-    pub trace_plots: usize,
-}
+use crate::{data, pfplot, rundir};
 
 /// Runs `magcli pf`.
 pub fn run(a: &PfArgs) -> Result<()> {
-    let s = &a.source;
-    let loaded = data::load(
-        s.building.as_deref(),
-        s.data.as_deref(),
-        &s.format,
-        s.data_dir.as_deref(),
-    )?;
+    let loaded = data::load(&a.source)?;
     let dir = a.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("pf-{}-seed{}", loaded.label, a.seed))
     });
-    let ids: Vec<String> = loaded.traces.iter().map(|t| trace_id(&t.meta)).collect();
+    let ids = loaded.ids();
     let loc = match &a.model {
         Some(m) => Some(Localizer::load(m).with_context(|| format!("--model {}", m.display()))?),
         None => None,
     };
-    let spec = match (&a.split, &a.model) {
-        (Some(s), _) => s.clone(),
-        (None, Some(m)) => m.join("split.json").display().to_string(),
-        (None, None) => "fraction:0.7:0.0".to_string(),
-    };
-    let split = job::split(&spec, &loaded, &ids, a.seed)?;
-    split.check(ids.len())?;
-    if split.train.is_empty() || split.test.is_empty() {
-        return Err(usage(format!(
-            "{}: the split has {} training and {} test traces; the filter needs both",
-            loaded.label,
-            split.train.len(),
-            split.test.len()
-        )));
-    }
-    if !(a.cnn_sigma_scale.is_finite() && a.cnn_sigma_scale > 0.0) || a.cnn_stride == 0 {
-        return Err(usage(
-            "--cnn-sigma-scale must be a positive number and --cnn-stride at least 1",
-        ));
-    }
-    let defaults = ParticleConfig::default();
-    let cfg = EvalConfig {
-        particle: ParticleConfig {
-            n_particles: a.particles,
-            seed: a.seed,
-            likelihood_power: if a.no_map {
-                0.0
-            } else {
-                defaults.likelihood_power
-            },
-            ..defaults
-        },
-        snapshot_traces: a.trace_plots,
-        ..EvalConfig::default()
-    };
-    cfg.particle
-        .check(2)
-        .map_err(|e| usage(format!("--particles: {e}")))?;
+    let split = pf_split(a, &loaded, &ids)?;
+    let cfg = pf_config(a)?;
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     rundir::write_record(
         &dir,
@@ -159,14 +73,109 @@ pub fn run(a: &PfArgs) -> Result<()> {
         &ids,
         &ev.traces,
     )?;
-    let floor_wh = floor_size(&loaded.traces, &split.test);
+    let figures = draw_traces(
+        a,
+        &dir,
+        &loaded.traces,
+        &ids,
+        &split.test,
+        &floor,
+        &ev.traces,
+    )?;
+    let sm = &ev.summary;
+    let mut m = serde_json::to_value(sm)?;
+    if let Some(obj) = m.as_object_mut() {
+        let extra = Extra {
+            split: &split,
+            floor: &floor,
+            seconds,
+            cnn: cnn.as_ref(),
+            figures,
+            dir: &dir,
+        };
+        for (k, v) in extra_metrics(a, &extra) {
+            obj.insert(k.into(), v);
+        }
+    }
+    rundir::write_json(&dir.join("pf_metrics.json"), &m)?;
+    let summary = summary_line(sm, cnn.as_ref(), seconds, &dir);
+    rundir::log(&dir, &summary);
+    if a.json {
+        println!("{}", serde_json::to_string(&m)?);
+    } else {
+        println!("{summary}");
+    }
+    Ok(())
+}
+
+/// The split of `magcli pf`: `--split`, else the split.json of `--model`, else 70 % of the
+/// traces for the map and the rest for test; both parts must have traces.
+fn pf_split(a: &PfArgs, loaded: &data::Loaded, ids: &[String]) -> Result<Split> {
+    let spec = match (&a.split, &a.model) {
+        (Some(s), _) => s.clone(),
+        (None, Some(m)) => m.join("split.json").display().to_string(),
+        (None, None) => "fraction:0.7:0.0".to_string(),
+    };
+    let split = loaded.split(&spec, ids, a.seed)?;
+    split.check(ids.len())?;
+    if split.train.is_empty() || split.test.is_empty() {
+        return Err(usage(format!(
+            "{}: the split has {} training and {} test traces; the filter needs both",
+            loaded.label,
+            split.train.len(),
+            split.test.len()
+        )));
+    }
+    Ok(split)
+}
+
+/// The filter's settings from the flags, checked.
+fn pf_config(a: &PfArgs) -> Result<EvalConfig> {
+    if !(a.cnn_sigma_scale.is_finite() && a.cnn_sigma_scale > 0.0) || a.cnn_stride == 0 {
+        return Err(usage(
+            "--cnn-sigma-scale must be a positive number and --cnn-stride at least 1",
+        ));
+    }
+    let defaults = ParticleConfig::default();
+    let cfg = EvalConfig {
+        particle: ParticleConfig {
+            n_particles: a.particles,
+            seed: a.seed,
+            likelihood_power: if a.no_map {
+                0.0
+            } else {
+                defaults.likelihood_power
+            },
+            ..defaults
+        },
+        snapshot_traces: a.trace_plots,
+        ..EvalConfig::default()
+    };
+    cfg.particle
+        .check(2)
+        .map_err(|e| usage(format!("--particles: {e}")))?;
+    Ok(cfg)
+}
+
+/// Draws the first `--trace-plots` localised traces (DIR/pf_trace<k>.png) on the floor
+/// plan when there is one; returns the files written.
+fn draw_traces(
+    a: &PfArgs,
+    dir: &Path,
+    traces: &[Trace],
+    ids: &[String],
+    test: &[usize],
+    floor: &Floor,
+    locs: &[Localisation],
+) -> Result<Vec<String>> {
+    let floor_wh = floor_size(traces, test);
     let plan = match floor_wh {
-        Some(wh) if a.trace_plots > 0 => floor_image(&loaded.traces, &split.test, wh),
+        Some(wh) if a.trace_plots > 0 => floor_image(traces, test, wh),
         _ => None,
     };
     let mut figures = Vec::new();
-    for (k, l) in ev.traces.iter().take(a.trace_plots).enumerate() {
-        let t = &loaded.traces[l.trace];
+    for (k, l) in locs.iter().take(a.trace_plots).enumerate() {
+        let t = &traces[l.trace];
         let path = dir.join(format!("pf_trace{k}.png"));
         let fig = pfplot::PfFigure {
             title: format!(
@@ -189,43 +198,49 @@ pub fn run(a: &PfArgs) -> Result<()> {
         pfplot::draw(&path, &fig)?;
         figures.push(path.display().to_string());
     }
+    Ok(figures)
+}
 
-    let sm = &ev.summary;
-    let mut m = serde_json::to_value(sm)?;
-    if let Some(obj) = m.as_object_mut() {
-        for (k, v) in [
-            ("particles", json!(a.particles)),
-            ("seed", json!(a.seed)),
-            ("train_traces", json!(split.train.len())),
-            (
-                "heading_offset_deg",
-                json!(floor.calibration.offset_rad.to_degrees()),
-            ),
-            ("step_length_scale", json!(floor.calibration.length_scale)),
-            ("walkable_m2", json!(floor.walkable.area_m2())),
-            ("seconds", json!(seconds)),
-            ("map", json!(!a.no_map)),
-            (
-                "model",
-                json!(a.model.as_ref().map(|m| m.display().to_string())),
-            ),
-            (
-                "window_only_mae_m",
-                json!(cnn.as_ref().map(|c| c.window_mae_m)),
-            ),
-            ("window_only_windows", json!(cnn.as_ref().map(|c| c.n))),
-            ("cnn_stride", json!(a.model.as_ref().map(|_| a.cnn_stride))),
-            (
-                "cnn_sigma_scale",
-                json!(a.model.as_ref().map(|_| a.cnn_sigma_scale)),
-            ),
-            ("figures", json!(figures)),
-            ("out", json!(dir.display().to_string())),
-        ] {
-            obj.insert(k.into(), v);
-        }
-    }
-    rundir::write_json(&dir.join("pf_metrics.json"), &m)?;
+/// What pf_metrics.json holds beside the filter's own summary.
+struct Extra<'a> {
+    split: &'a Split,
+    floor: &'a Floor,
+    seconds: f64,
+    cnn: Option<&'a CnnFixes>,
+    figures: Vec<String>,
+    dir: &'a Path,
+}
+
+/// The keys pf_metrics.json adds to the filter's summary.
+fn extra_metrics(a: &PfArgs, e: &Extra) -> Vec<(&'static str, serde_json::Value)> {
+    let with_model = |v: serde_json::Value| json!(a.model.as_ref().map(|_| v));
+    vec![
+        ("particles", json!(a.particles)),
+        ("seed", json!(a.seed)),
+        ("train_traces", json!(e.split.train.len())),
+        (
+            "heading_offset_deg",
+            json!(e.floor.calibration.offset_rad.to_degrees()),
+        ),
+        ("step_length_scale", json!(e.floor.calibration.length_scale)),
+        ("walkable_m2", json!(e.floor.walkable.area_m2())),
+        ("seconds", json!(e.seconds)),
+        ("map", json!(!a.no_map)),
+        (
+            "model",
+            json!(a.model.as_ref().map(|m| m.display().to_string())),
+        ),
+        ("window_only_mae_m", json!(e.cnn.map(|c| c.window_mae_m))),
+        ("window_only_windows", json!(e.cnn.map(|c| c.n))),
+        ("cnn_stride", with_model(json!(a.cnn_stride))),
+        ("cnn_sigma_scale", with_model(json!(a.cnn_sigma_scale))),
+        ("figures", json!(e.figures)),
+        ("out", json!(e.dir.display().to_string())),
+    ]
+}
+
+/// The one line `magcli pf` prints.
+fn summary_line(sm: &EvalSummary, cnn: Option<&CnnFixes>, seconds: f64, dir: &Path) -> String {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2} m"));
     let summary = format!(
         "particle filter on {} test traces: online {:.2} m (after the first fix {}, covered {}), smoothed {:.2} m (covered {}) | \
@@ -244,20 +259,13 @@ pub fn run(a: &PfArgs) -> Result<()> {
         seconds,
         dir.display()
     );
-    let summary = match &cnn {
+    match cnn {
         Some(c) => format!(
             "{summary} | window-only CNN {:.2} m on {} windows",
             c.window_mae_m, c.n
         ),
         None => summary,
-    };
-    rundir::log(&dir, &summary);
-    if a.json {
-        println!("{}", serde_json::to_string(&m)?);
-    } else {
-        println!("{summary}");
     }
-    Ok(())
 }
 
 /// A model's window predictions on the test traces, as particle-filter measurements.

@@ -18,11 +18,12 @@ pub fn run(a: &PredictArgs) -> Result<()> {
     if a.stream {
         return stream(&loc, a);
     }
-    let path = a
-        .data
-        .as_ref()
-        .ok_or_else(|| usage("--data PATH is required without --stream"))?;
-    let loaded = crate::data::load(None, Some(path), &a.format, None)?;
+    if a.source.data.is_none() && a.source.building.is_none() {
+        return Err(usage(
+            "give --data PATH (or --building NAME) to locate, or --stream",
+        ));
+    }
+    let loaded = crate::data::load(&a.source)?;
     let mut out = String::from("trace,t_s,x,y,x_true,y_true,error_m\n");
     let mut n = 0usize;
     for trace in &loaded.traces {

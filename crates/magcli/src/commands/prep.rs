@@ -10,7 +10,6 @@ use serde_json::json;
 
 use crate::cli::PrepArgs;
 use crate::data::{self, PREP_MARKER};
-use crate::job;
 use crate::rundir;
 use crate::settings::{list, parse};
 
@@ -21,12 +20,7 @@ pub fn run(a: &PrepArgs) -> Result<()> {
         .map(|f| parse::<FeatureSet>("--features", f))
         .collect::<Result<_>>()?;
     let t = Instant::now();
-    let loaded = data::load(
-        a.source.building.as_deref(),
-        a.source.data.as_deref(),
-        &a.source.format,
-        a.source.data_dir.as_deref(),
-    )?;
+    let loaded = data::load(&a.source)?;
     let read_s = t.elapsed().as_secs_f64();
     // Check that every requested pipeline works on the data before writing anything.
     for f in &features {
@@ -38,12 +32,8 @@ pub fn run(a: &PrepArgs) -> Result<()> {
             p.prepare(tr)?;
         }
     }
-    let ids: Vec<String> = loaded
-        .traces
-        .iter()
-        .map(|t| magcore::pipeline::trace_id(&t.meta))
-        .collect();
-    let split = job::split(&a.split, &loaded, &ids, a.seed)?;
+    let ids = loaded.ids();
+    let split = loaded.split(&a.split, &ids, a.seed)?;
     split.check(ids.len())?;
     std::fs::create_dir_all(&a.out)?;
     magcore::cache::write_traces(&a.out.join("traces.trc"), &loaded.traces)?;

@@ -1,0 +1,282 @@
+//! Training a resolved job and scoring it: writes the run directory (split, job, record,
+//! weights, metrics, test errors). Used by `magcli train` (one job) and `magcli sweep`
+//! (many, some at once).
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use magcore::pipeline::Prepared;
+use magcore::rotation::RotationSpec;
+use magcore::split::Split;
+use magnet_model::Localizer;
+use magnet_model::train::{EpochReport, TrainOutcome};
+use serde_json::json;
+
+use crate::data::Loaded;
+use crate::evaluate::{self, Baselines, Coverage, Evaluation, UncertaintyReport};
+use crate::exit::usage;
+use crate::job::{self, JOB_FILE, TrainJob};
+use crate::rundir;
+
+/// Loads the job's data, prepares and splits it, then [`train_on`] it; returns the metrics
+/// written to `RUN_DIR/metrics.json` (`out` or the job's default run directory).
+pub fn run_job(
+    job: &TrainJob,
+    out: Option<&Path>,
+    quiet_stdout: bool,
+) -> Result<serde_json::Value> {
+    let loaded = job.load()?;
+    let dir = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| job.default_out(&loaded.label));
+    let prepared = job::prepare(&job.pipeline, &loaded)?;
+    let ids: Vec<String> = prepared.iter().map(|p| p.id.clone()).collect();
+    let split = loaded.split(&job.split, &ids, job.train.seed)?;
+    train_on(job, &loaded, &prepared, &split, &dir, quiet_stdout)
+}
+
+/// Trains `job` on already prepared traces and a split, evaluates on the test traces, writes
+/// the run directory `dir`; returns the metrics (printed unless `quiet_stdout`).
+pub fn train_on(
+    job: &TrainJob,
+    loaded: &Loaded,
+    prepared: &[Prepared],
+    split: &Split,
+    dir: &Path,
+    quiet_stdout: bool,
+) -> Result<serde_json::Value> {
+    write_run_start(job, loaded, prepared, split, dir)?;
+    let started = Instant::now();
+    let outcome = fit(job, prepared, split, dir)?;
+    let train_seconds = started.elapsed().as_secs_f64();
+    if outcome.interrupted {
+        eprintln!(
+            "interrupted after {} epochs; continue with: magcli train --resume {}",
+            outcome.epochs_done,
+            dir.display()
+        );
+    }
+    let loc = Localizer::load(dir)?;
+    let scored = score(job, &loc, prepared, split)?;
+    write_errors(&dir.join("test_errors.csv"), &scored.ev)?;
+    let m = metrics_json(job, &scored, &outcome, train_seconds, dir);
+    rundir::write_json(&dir.join("metrics.json"), &m)?;
+    let summary = summary_line(&scored, &outcome, train_seconds, dir);
+    rundir::log(dir, &summary);
+    if let Some(u) = &scored.uncertainty {
+        rundir::log(dir, &u.summary());
+    }
+    if !quiet_stdout {
+        println!("{summary}");
+        if let Some(u) = &scored.uncertainty {
+            println!("{}", u.summary());
+        }
+    }
+    Ok(m)
+}
+
+/// Checks the split and writes what a run starts with: split.json, job.json, run.json and
+/// the first line of log.txt.
+fn write_run_start(
+    job: &TrainJob,
+    loaded: &Loaded,
+    prepared: &[Prepared],
+    split: &Split,
+    dir: &Path,
+) -> Result<()> {
+    let ids: Vec<String> = prepared.iter().map(|p| p.id.clone()).collect();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    split.check(ids.len())?;
+    if split.test.is_empty() {
+        return Err(usage(format!(
+            "{}: too few traces ({}) for a test split",
+            loaded.label,
+            ids.len()
+        )));
+    }
+    magcore::durable::write_atomic(&dir.join("split.json"), split.to_manifest(&ids).as_bytes())?;
+    rundir::write_json(&dir.join(JOB_FILE), job)?;
+    rundir::write_record(
+        dir,
+        "train",
+        serde_json::to_value(job)?,
+        job.train.seed,
+        json!({"label": loaded.label, "dataset": loaded.dataset, "fingerprint": loaded.fingerprint, "traces": ids.len(),
+               "train": split.train.len(), "val": split.val.len(), "test": split.test.len()}),
+    )?;
+    rundir::log(
+        dir,
+        &format!(
+            "train {} traces, val {}, test {}",
+            split.train.len(),
+            split.val.len(),
+            split.test.len()
+        ),
+    );
+    Ok(())
+}
+
+/// Trains the network with a progress bar and one log line per epoch; Ctrl-C stops it at
+/// the next checkpoint.
+fn fit(job: &TrainJob, prepared: &[Prepared], split: &Split, dir: &Path) -> Result<TrainOutcome> {
+    let stop = interrupt_flag();
+    let pb = crate::progress::bar(job.train.epochs as u64, "training");
+    let mut on_epoch = |r: &EpochReport| {
+        pb.set_position(r.epoch as u64);
+        let val = r.val_mae_m.map_or("-".into(), |v| format!("{v:.2} m"));
+        let line = format!(
+            "epoch {:>3}/{}: loss {:.4}, train {:.2} m, val {val}, {:.0} windows/s{}",
+            r.epoch,
+            r.epochs,
+            r.train_loss,
+            r.train_mae_m,
+            r.windows_per_s,
+            if r.is_best { " *" } else { "" }
+        );
+        pb.set_prefix(format!("val {val}"));
+        tracing::info!("{line}");
+        rundir::log(dir, &line);
+    };
+    let outcome = magnet_model::train::train(
+        &job.train,
+        &job.pipeline,
+        prepared,
+        split,
+        dir,
+        &mut on_epoch,
+        &stop,
+    )?;
+    pb.finish_and_clear();
+    Ok(outcome)
+}
+
+/// A trained network's test scores beside the baselines.
+struct Scored {
+    /// The network on the test traces.
+    ev: Evaluation,
+    /// Mean-position guess and k-NN on the same windows.
+    base: Baselines,
+    /// Errors where the training traces passed and where they did not.
+    coverage: Coverage,
+    /// Calibration of the uncertainty head, when the run has one.
+    uncertainty: Option<UncertaintyReport>,
+}
+
+/// Scores the trained network on the test traces, with the baselines fitted on the
+/// training traces.
+fn score(job: &TrainJob, loc: &Localizer, prepared: &[Prepared], split: &Split) -> Result<Scored> {
+    let test: Vec<_> = split.test.iter().map(|&i| prepared[i].clone()).collect();
+    let train_traces: Vec<_> = split.train.iter().map(|&i| prepared[i].clone()).collect();
+    let ev = evaluate::evaluate(loc, &test, &RotationSpec::None, 0, job.test_stride)?;
+    let train_set = job
+        .pipeline
+        .sequences(&train_traces, &RotationSpec::None, 0)?;
+    let base = evaluate::baselines(&train_set, job.train.window, &ev)?;
+    let train_pos: Vec<[f64; 2]> = train_traces
+        .iter()
+        .flat_map(|p| p.pos_m.iter().copied())
+        .collect();
+    let coverage = evaluate::coverage(&train_pos, &ev);
+    let uncertainty = evaluate::calibration(loc, &ev);
+    Ok(Scored {
+        ev,
+        base,
+        coverage,
+        uncertainty,
+    })
+}
+
+/// The run's metrics.json.
+fn metrics_json(
+    job: &TrainJob,
+    s: &Scored,
+    outcome: &TrainOutcome,
+    train_seconds: f64,
+    dir: &Path,
+) -> serde_json::Value {
+    let stats = &s.ev.stats;
+    json!({
+        "test_mae_m": stats.mae_m,
+        "test_median_m": stats.median_m,
+        "test_p90_m": stats.p90_m,
+        "test_p95_m": stats.p95_m,
+        "test_mae_x_m": stats.mae_x_m,
+        "test_mae_y_m": stats.mae_y_m,
+        "test_n_windows": stats.n,
+        "mean_guess_mae_m": s.base.mean_guess.mae_m,
+        "knn_mae_m": s.base.knn.as_ref().map(|k| k.mae_m),
+        "covered_fraction": s.coverage.covered_fraction,
+        "test_covered_mae_m": s.coverage.covered_mae_m,
+        "test_uncovered_mae_m": s.coverage.uncovered_mae_m,
+        "uncertainty": s.uncertainty,
+        "val_mae_m": outcome.best_mae_m,
+        "best_epoch": outcome.best_epoch,
+        "epochs": outcome.epochs_done,
+        "stopped_early": outcome.stopped_early,
+        "interrupted": outcome.interrupted,
+        "train_seconds": train_seconds,
+        "features": job.pipeline.features.name(),
+        "model": job.train.arch.name(),
+        "train_rotation": job.train.train_rotation.to_string(),
+        "seed": job.train.seed,
+        "run_dir": dir.display().to_string(),
+    })
+}
+
+/// The one line `magcli train` prints.
+fn summary_line(s: &Scored, outcome: &TrainOutcome, train_seconds: f64, dir: &Path) -> String {
+    let stats = &s.ev.stats;
+    format!(
+        "test MAE {:.2} m (median {:.2}, p90 {:.2}, {} windows) | mean-position guess {:.2} m | kNN {} | {} epochs in {:.0} s -> {}",
+        stats.mae_m,
+        stats.median_m,
+        stats.p90_m,
+        stats.n,
+        s.base.mean_guess.mae_m,
+        s.base
+            .knn
+            .as_ref()
+            .map_or("-".into(), |k| format!("{:.2} m", k.mae_m)),
+        outcome.epochs_done,
+        train_seconds,
+        dir.display()
+    )
+}
+
+/// The process's Ctrl-C flag: set by the first Ctrl-C, watched by every training (sweeps train
+/// many, some at once, and a process can install only one handler).
+pub fn interrupt_flag() -> Arc<AtomicBool> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = flag.clone();
+        if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
+            tracing::warn!(error = %e, "Ctrl-C handler not installed");
+        }
+        flag
+    })
+    .clone()
+}
+
+/// Writes per-window errors (trace, t, true and predicted position, error, predicted σ).
+pub fn write_errors(path: &Path, ev: &Evaluation) -> Result<()> {
+    let mut s = String::from("trace,end,x_true,y_true,x_pred,y_pred,error_m,sd_x_m,sd_y_m,rho\n");
+    for (k, ((r, t), p)) in ev.refs.iter().zip(&ev.truth).zip(&ev.pred).enumerate() {
+        let e = magcore::geometry::distance(*p, *t);
+        let unc = ev
+            .estimates
+            .as_ref()
+            .and_then(|v| v.get(k))
+            .map_or(",,".to_string(), |u| {
+                format!("{:.3},{:.3},{:.4}", u.sd_m[0], u.sd_m[1], u.rho)
+            });
+        s.push_str(&format!(
+            "{},{},{:.3},{:.3},{:.3},{:.3},{:.4},{unc}\n",
+            ev.set.trace_ids[r.trace], r.end, t[0], t[1], p[0], p[1], e
+        ));
+    }
+    magcore::durable::write_atomic(path, s.as_bytes())?;
+    Ok(())
+}
