@@ -8,6 +8,8 @@ use assert_cmd::Command;
 pub fn magcli() -> Command {
     let mut c = Command::cargo_bin("magcli").expect("magcli binary is built for integration tests");
     c.env("MAGLOC_DATA_DIR", shared_dir().join("cache"));
+    // No MagPIE copy unless a test puts one there.
+    c.env("MAGLOC_MAGPIE_DIR", shared_dir().join("no-magpie"));
     c.env_remove("RUST_LOG");
     c
 }
@@ -48,4 +50,29 @@ pub fn tiny_config(dir: &Path) -> PathBuf {
 pub fn json_out(out: &std::process::Output) -> serde_json::Value {
     let s = String::from_utf8_lossy(&out.stdout);
     serde_json::from_str(s.trim()).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {s}"))
+}
+
+/// Runs `cmd`, requires exit code 0 (showing stderr otherwise) and returns its output.
+pub fn ok(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().expect("run magcli");
+    assert!(
+        out.status.success(),
+        "magcli failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs `cmd`, requires exit code 0 and parses stdout as one JSON value.
+pub fn ok_json(cmd: &mut Command) -> serde_json::Value {
+    json_out(&ok(cmd))
+}
+
+/// Runs magcli with `args`, requires exit code 2 (bad usage or input) and every one of
+/// `needles` in stderr.
+pub fn usage_error(args: &[&str], needles: &[&str]) {
+    let mut a = magcli().args(args).assert().code(2);
+    for n in needles {
+        a = a.stderr(predicates::str::contains(*n));
+    }
 }

@@ -1,8 +1,11 @@
 //! `--help` of every command, against snapshots.
 use crate::common::magcli;
 
-const COMMANDS: [&str; 10] = [
-    "", "info", "synth", "prep", "train", "eval", "predict", "sweep", "plot", "bench",
+/// Every subcommand (`export` is in every build; without the `onnx` feature it says how to
+/// rebuild when run).
+const COMMANDS: [&str; 12] = [
+    "", "info", "synth", "prep", "train", "eval", "predict", "sweep", "plot", "bench", "pf",
+    "export",
 ];
 
 #[test]

@@ -1,8 +1,9 @@
 //! magcli integration tests: one test binary (each burn-linked binary is large), one module
 //! per area. Help texts are snapshots in `snapshots/`; rewrite them with
-//! `UPDATE_SNAPSHOTS=1 cargo test --release -p magcli --test cli`.
+//! `UPDATE_SNAPSHOTS=1 cargo test --release --workspace --locked --test cli -- help`.
 mod common;
 mod errors;
 mod help;
+mod magpie;
 mod pf;
 mod workflow;

@@ -1,30 +1,14 @@
 //! `magcli pf`: the particle filter on sim-csl from an unknown start.
-use crate::common::{json_out, magcli, shared_dir};
+use crate::common::{magcli, ok_json, shared_dir};
 
 #[test]
 fn pf_on_sim_csl_beats_the_mean_guess_and_writes_metrics_positions_and_figures() {
     let dir = shared_dir().join("pf-csl");
-    let out = magcli()
-        .args([
-            "pf",
-            "--building",
-            "sim-csl",
-            "--particles",
-            "2000",
-            "--trace-plots",
-            "2",
-            "--json",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .expect("run pf");
-    assert!(
-        out.status.success(),
-        "pf failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    let m = ok_json(
+        magcli()
+            .args("pf --building sim-csl --particles 2000 --trace-plots 2 --json --out".split(' '))
+            .arg(&dir),
     );
-    let m = json_out(&out);
     for key in [
         "mean_guess_mae_m",
         "pf_online_mae_m",

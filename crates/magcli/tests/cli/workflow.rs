@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 use predicates::prelude::*;
 
-use crate::common::{json_out, magcli, shared_dir, tiny_config};
+use crate::common::{magcli, ok, ok_json, shared_dir, tiny_config};
 
 /// A tiny model trained once on sim-csl (`inv` features), shared by the tests below.
 fn tiny_run() -> &'static PathBuf {
@@ -13,27 +13,21 @@ fn tiny_run() -> &'static PathBuf {
     RUN.get_or_init(|| {
         let run = shared_dir().join("run-inv");
         let cfg = tiny_config(shared_dir());
-        let out = magcli()
-            .args([
-                "train",
-                "--building",
-                "sim-csl",
-                "--features",
-                "inv",
-                "--json",
-                "--config",
-            ])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&run)
-            .output()
-            .expect("run train");
-        assert!(
-            out.status.success(),
-            "train failed: {}",
-            String::from_utf8_lossy(&out.stderr)
+        let m = ok_json(
+            magcli()
+                .args([
+                    "train",
+                    "--building",
+                    "sim-csl",
+                    "--features",
+                    "inv",
+                    "--json",
+                    "--config",
+                ])
+                .arg(&cfg)
+                .arg("--out")
+                .arg(&run),
         );
-        let m = json_out(&out);
         for key in [
             "test_mae_m",
             "test_median_m",
@@ -61,19 +55,11 @@ fn tiny_run() -> &'static PathBuf {
 #[test]
 fn synth_writes_magpie_layout_that_info_reads() {
     let out = shared_dir().join("synth-csl");
-    magcli()
+    ok(magcli()
         .args(["synth", "--preset", "sim-csl", "--out"])
-        .arg(&out)
-        .assert()
-        .success();
+        .arg(&out));
     assert!(out.join("building.json").exists() && out.join("map.png").exists());
-    let o = magcli()
-        .args(["info", "--json", "--data"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v = json_out(&o);
+    let v = ok_json(magcli().args(["info", "--json", "--data"]).arg(&out));
     for key in ["traces", "samples", "minutes", "distance_m", "rate_hz"] {
         assert!(v.get(key).is_some(), "info lacks {key}");
     }
@@ -111,13 +97,11 @@ fn train_writes_a_complete_run_directory() {
 #[test]
 fn eval_reports_metrics_and_rejects_feature_mismatch() {
     let run = tiny_run();
-    let o = magcli()
-        .args(["eval", "--json", "--rotation", "random:10", "--model"])
-        .arg(run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v = json_out(&o);
+    let v = ok_json(
+        magcli()
+            .args(["eval", "--json", "--rotation", "random:10", "--model"])
+            .arg(run),
+    );
     assert!(v["test_mae_m"].as_f64().is_some_and(|x| x > 0.0));
     assert!(v.get("mean_guess_mae_m").is_some());
     magcli()
@@ -174,13 +158,10 @@ fn predict_stream_answers_as_samples_arrive() {
             3.0
         ));
     }
-    let o = magcli()
+    let o = ok(magcli()
         .args(["predict", "--stream", "--stride", "50", "--model"])
         .arg(run)
-        .write_stdin(input)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        .write_stdin(input));
     let text = String::from_utf8_lossy(&o.stdout);
     // A full window after 200 samples, then one every 50: samples 200, 250, ..., 450.
     assert_eq!(text.lines().count(), 1 + 6, "{text}");
@@ -203,30 +184,20 @@ fn plot_cdf_of_test_errors() {
 #[test]
 fn prep_cache_is_read_by_train() {
     let cache = shared_dir().join("prep-csl");
-    magcli()
+    ok(magcli()
         .args(["prep", "--building", "sim-csl", "--out"])
-        .arg(&cache)
-        .assert()
-        .success();
+        .arg(&cache));
     assert!(cache.join("prep.json").exists() && cache.join("split.json").exists());
-    let o = magcli()
-        .args(["info", "--json", "--data"])
-        .arg(&cache)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    ok(magcli().args(["info", "--json", "--data"]).arg(&cache));
     let cfg = tiny_config(shared_dir());
     let run = shared_dir().join("run-prep");
-    let o = magcli()
+    ok(magcli()
         .args(["train", "--features", "raw", "--json", "--data"])
         .arg(&cache)
         .arg("--config")
         .arg(&cfg)
         .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        .arg(&run));
     // The run used the cache's split manifest.
     assert_eq!(
         std::fs::read_to_string(run.join("split.json")).unwrap(),
@@ -298,25 +269,20 @@ fn small_sweep_writes_csv_thresholds_and_plots() {
 
 #[test]
 fn bench_prints_peer_bench_keys() {
-    let o = magcli()
-        .args([
-            "bench",
-            "--model",
-            "s",
-            "--threads",
-            "1",
-            "--seconds",
-            "0",
-            "--warmup",
-            "0",
-            "--window",
-            "64",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v = json_out(&o);
+    let v = ok_json(magcli().args([
+        "bench",
+        "--model",
+        "s",
+        "--threads",
+        "1",
+        "--seconds",
+        "0",
+        "--warmup",
+        "0",
+        "--window",
+        "64",
+        "--json",
+    ]));
     for key in [
         "params",
         "infer_b1_ms",
@@ -382,13 +348,7 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
         .unwrap_or(0);
     assert!(done_before >= 1);
 
-    let o = magcli()
-        .args(["train", "--json", "--resume"])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let m = json_out(&o);
+    let m = ok_json(magcli().args(["train", "--json", "--resume"]).arg(&run));
     assert_eq!(m["epochs"], 4, "{m}");
     // Every epoch is recorded; at most the one epoch in flight at the kill was redone.
     let mut epochs: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
@@ -415,28 +375,14 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
 fn pf_with_a_model_weights_particles_by_its_windows() {
     let run = tiny_run();
     let dir = shared_dir().join("pf-model");
-    let out = magcli()
-        .args([
-            "pf",
-            "--building",
-            "sim-csl",
-            "--particles",
-            "1000",
-            "--trace-plots",
-            "0",
-        ])
-        .args(["--json", "--model"])
-        .arg(run)
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let m = ok_json(
+        magcli()
+            .args("pf --building sim-csl --particles 1000 --trace-plots 0".split(' '))
+            .args(["--json", "--model"])
+            .arg(run)
+            .arg("--out")
+            .arg(&dir),
     );
-    let m = json_out(&out);
     assert!(
         m["window_only_mae_m"].as_f64().is_some_and(|v| v > 0.0),
         "{m}"
