@@ -15,15 +15,7 @@ fn tiny_run() -> &'static PathBuf {
         let cfg = tiny_config(shared_dir());
         let m = ok_json(
             magcli()
-                .args([
-                    "train",
-                    "--building",
-                    "sim-csl",
-                    "--features",
-                    "inv",
-                    "--json",
-                    "--config",
-                ])
+                .args("train --building sim-csl --features inv --json --config".split(' '))
                 .arg(&cfg)
                 .arg("--out")
                 .arg(&run),
@@ -311,15 +303,7 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
     let bin = assert_cmd::cargo::cargo_bin("magcli");
     let mut child = std::process::Command::new(&bin)
         .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
-        .args([
-            "train",
-            "--building",
-            "sim-csl",
-            "--features",
-            "inv",
-            "--quiet",
-            "--config",
-        ])
+        .args("train --building sim-csl --features inv --quiet --config".split(' '))
         .arg(&cfg)
         .arg("--out")
         .arg(&run)
