@@ -127,7 +127,11 @@ fn simulated_walks_train_save_load_and_locate() {
     let guess = mean_position_guess(&train_set.targets(&train_refs), &truth).unwrap();
     // The metrics are the mean Euclidean errors, recomputed here by hand.
     let by_hand = |p: &[[f64; 2]], t: &[[f64; 2]]| {
-        p.iter().zip(t).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).sum::<f64>() / t.len() as f64
+        p.iter()
+            .zip(t)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .sum::<f64>()
+            / t.len() as f64
     };
     assert!((stats.mae_m - by_hand(&pred, &truth)).abs() < 1e-9);
     let targets = train_set.targets(&train_refs);
