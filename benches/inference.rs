@@ -1,6 +1,6 @@
 //! MagNetS / MagNetXL: inference latency at batch 1, throughput at batch 256 and one training
-//! step at batch 64 (forward, L1 loss, backward, Adam), for burn's Conv1d and the
-//! padding-aware convolution. Run: `cargo bench --bench inference` (RAYON_NUM_THREADS=2).
+//! step at batch 64 (forward, L1 loss, backward, Adam), for the exact-taps kernel,
+//! burn's Conv1d and the padding-aware convolution. Run: `cargo bench --bench inference` (RAYON_NUM_THREADS=2).
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -24,7 +24,11 @@ fn network(arch: Arch, imp: ConvImpl, device: &Device) -> Network {
 }
 
 fn benches(c: &mut Criterion) {
-    let imps = [("sparse", ConvImpl::Sparse), ("burn", ConvImpl::Burn)];
+    let imps = [
+        ("dilated", ConvImpl::Dilated),
+        ("sparse", ConvImpl::Sparse),
+        ("burn", ConvImpl::Burn),
+    ];
     for arch in [Arch::S, Arch::Xl] {
         let mut g = c.benchmark_group(format!("magnet_{}", arch.name()));
         g.sample_size(10)

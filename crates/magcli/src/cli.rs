@@ -353,8 +353,9 @@ pub struct BenchArgs {
     /// Window length.
     #[arg(long, value_name = "N", default_value_t = 200)]
     pub window: usize,
-    /// Convolution: sparse (padding-aware, default) or burn (burn's Conv1d).
-    #[arg(long, value_name = "sparse|burn", default_value = "sparse")]
+    /// Convolution: dilated (exact taps, own backward; default), sparse (padding-aware
+    /// burn Conv1d) or burn (burn's Conv1d).
+    #[arg(long, value_name = "dilated|sparse|burn", default_value = "dilated")]
     pub conv: String,
     /// Print one JSON line (the peer-bench format).
     #[arg(long)]

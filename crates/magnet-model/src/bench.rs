@@ -8,6 +8,12 @@
 //! - `train_b64_samples_per_s`: 64 / median seconds of one step = forward, L1 loss on
 //!   (x, y), backward, Adam step (lr 1e-3), batch 64.
 //!
+//! Beside them: the useful work (`useful_mflop_per_window`: multiply-adds that read real
+//! samples, as `magnet_torch.py --flops` counts them, × 2) turned into GFLOP/s for each
+//! figure (training counted as 3 × the forward, the usual estimate), and this CPU's
+//! measured FP32 FMA peak on the same threads (`fma_peak_gflops`), so the distance to the
+//! limit is visible.
+//!
 //! The network is [`crate::magnet::MagNet`] (7 × SameConv1d + ReLU, mean over time,
 //! Dense 64 + ReLU, Dense 2) with the layer table of a [`MagNetArch`].
 
@@ -84,6 +90,40 @@ pub struct BenchReport {
     pub infer_b256_samples_per_s: f64,
     /// Windows per second of batch-64 training steps.
     pub train_b64_samples_per_s: f64,
+    /// Useful forward MFLOP per window (2 × multiply-adds reading real samples, dense
+    /// layers included; bias, ReLU and mean not counted).
+    pub useful_mflop_per_window: f64,
+    /// Useful GFLOP/s of the batch-1 figure.
+    pub infer_b1_useful_gflops: f64,
+    /// Useful GFLOP/s of the batch-256 figure.
+    pub infer_b256_useful_gflops: f64,
+    /// Useful GFLOP/s of the training figure (3 × forward per window).
+    pub train_b64_useful_gflops: f64,
+    /// Measured FP32 FMA peak of this CPU on `threads` threads (GFLOP/s).
+    pub fma_peak_gflops: f64,
+    /// SIMD level the matrix kernels use ("avx512f", "avx2+fma", ...; "portable" when
+    /// forced).
+    pub simd: String,
+}
+
+/// Useful multiply-adds per window of a MagNet (see [`BenchReport::useful_mflop_per_window`]).
+pub fn useful_macs_per_window(arch: &MagNetArch, channels: usize, window: usize) -> u64 {
+    let mut cin = channels;
+    let mut macs = 0u64;
+    for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
+        let dims = crate::dilated::ConvDims {
+            batch: 1,
+            cin,
+            cout: f,
+            width: window,
+            kernel: k,
+            dilation: d,
+        };
+        macs += dims.useful_macs();
+        cin = f;
+    }
+    let hidden = 64;
+    macs + (cin * hidden + hidden * 2) as u64
 }
 
 /// Median of per-call wall times (seconds) of `f`, over `seconds` after `warmup`
@@ -166,8 +206,21 @@ pub fn bench_magnet(
     }
     let _ = model;
 
+    let mflop = 2.0 * useful_macs_per_window(arch, channels, window) as f64 * 1e-6;
+    let infer_b256 = 256.0 / b256;
+    let train = 64.0 / step;
+    let simd = match crate::dilated::gemm::gemm_kernel() {
+        crate::dilated::gemm::GemmKernel::Portable if imp == ConvImpl::Dilated => "portable",
+        _ => crate::dilated::gemm::simd_level(),
+    };
     BenchReport {
         implementation: "burn-flex".to_string(),
+        useful_mflop_per_window: mflop,
+        infer_b1_useful_gflops: mflop / b1 * 1e-3,
+        infer_b256_useful_gflops: mflop * infer_b256 * 1e-3,
+        train_b64_useful_gflops: 3.0 * mflop * train * 1e-3,
+        fma_peak_gflops: crate::dilated::gemm::fma_peak_gflops(threads(), 0.5),
+        simd: simd.to_string(),
         conv: imp,
         model: arch.name.clone(),
         channels,
@@ -175,8 +228,8 @@ pub fn bench_magnet(
         threads: threads(),
         params,
         infer_b1_ms: b1 * 1e3,
-        infer_b256_samples_per_s: 256.0 / b256,
-        train_b64_samples_per_s: 64.0 / step,
+        infer_b256_samples_per_s: infer_b256,
+        train_b64_samples_per_s: train,
     }
 }
 
@@ -260,9 +313,18 @@ mod tests {
     }
 
     #[test]
+    fn useful_work_matches_the_peer_bench_flop_counts() {
+        // `magnet_torch.py --flops` (peer-bench README): useful MAC per window, C = 2.
+        let s = MagNetArch::preset("s").expect("preset");
+        let xl = MagNetArch::preset("xl").expect("preset");
+        assert_eq!(useful_macs_per_window(&s, 2, 200), 31_152_384);
+        assert_eq!(useful_macs_per_window(&xl, 2, 200), 60_668_160);
+    }
+
+    #[test]
     fn bench_gives_positive_figures() {
         let s = MagNetArch::preset("s").expect("preset");
-        let r = bench_magnet(&s, 2, 50, ConvImpl::Sparse, 0.0, 0.0);
+        let r = bench_magnet(&s, 2, 50, ConvImpl::Dilated, 0.0, 0.0);
         assert!(r.infer_b1_ms > 0.0 && r.infer_b256_samples_per_s > 0.0);
         assert!(r.train_b64_samples_per_s > 0.0);
     }
@@ -319,7 +381,7 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut rng = Pcg64Mcg::seed_from_u64(0);
         for name in ["s", "xl"] {
-            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
                 let model = MagNetArch::preset(name)
                     .expect("preset")
                     .init(2, imp, &device);
@@ -356,7 +418,7 @@ mod tests {
             .and_then(|s| s.parse().ok())
             .unwrap_or(3.0);
         for name in ["s", "xl"] {
-            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
                 let r = bench_magnet(
                     &MagNetArch::preset(name).expect("preset"),
                     2,

@@ -1,10 +1,13 @@
-//! PyTorch-style `padding='same'` dilated 1D convolution, in two interchangeable
+//! PyTorch-style `padding='same'` dilated 1D convolution, in three interchangeable
 //! implementations sharing the same parameters (weight `[out, in, k]`, bias `[out]`,
-//! PyTorch's count), so a checkpoint loads into either.
+//! PyTorch's count), so a checkpoint loads into any of them.
 //!
+//! - [`ConvImpl::Dilated`] (default): the exact-taps kernel of [`crate::dilated`], one GEMM
+//!   per tap over only the output positions whose input is inside the window, bias and
+//!   ReLU ([`SameConv1d::forward_relu`]) fused, with its own autodiff backward.
 //! - [`ConvImpl::Burn`]: burn's `conv1d` with explicit (left, right) padding; computes
 //!   every tap, also those that only ever read zero padding.
-//! - [`ConvImpl::Sparse`] (default): only taps whose offset o = j·d − left satisfies
+//! - [`ConvImpl::Sparse`]: only taps whose offset o = j·d − left satisfies
 //!   |o| < W can touch a real sample; the weight is sliced to that (contiguous) tap
 //!   range and burn's `conv1d` runs with the padding reduced to (−o_first, o_last).
 //!   With W = 200 this drops 14 of the 20 taps of MagNet's last layer and 4 of 16 of
@@ -36,8 +39,35 @@ pub enum ConvImpl {
     Burn,
     /// Skips the taps that only read zero padding (|offset| ≥ W): burn's `conv1d`
     /// with the weight sliced to the useful taps and the padding reduced to match.
-    #[default]
     Sparse,
+    /// Exact useful taps and ranges, bias and ReLU fused, own backward
+    /// ([`crate::dilated`]); falls back to `Sparse` for tensors other than f32.
+    #[default]
+    Dilated,
+}
+
+impl ConvImpl {
+    /// Lower-case name ("dilated", "sparse", "burn"), as in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            ConvImpl::Burn => "burn",
+            ConvImpl::Sparse => "sparse",
+            ConvImpl::Dilated => "dilated",
+        }
+    }
+}
+
+impl std::str::FromStr for ConvImpl {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "dilated" => Ok(ConvImpl::Dilated),
+            "sparse" => Ok(ConvImpl::Sparse),
+            "burn" => Ok(ConvImpl::Burn),
+            other => Err(format!("`{other}` is not one of: dilated, sparse, burn")),
+        }
+    }
 }
 
 /// Configuration of a [`SameConv1d`].
@@ -52,7 +82,7 @@ pub struct SameConv1dConfig {
     /// Dilation d.
     pub dilation: usize,
     /// Implementation used by `forward`.
-    #[config(default = "ConvImpl::Sparse")]
+    #[config(default = "ConvImpl::default()")]
     pub imp: ConvImpl,
 }
 
@@ -134,7 +164,33 @@ impl SameConv1d {
         match self.imp {
             ConvImpl::Burn => self.forward_burn(x),
             ConvImpl::Sparse => self.forward_sparse(x),
+            ConvImpl::Dilated if self.dilated_runs(&x) => self.forward_dilated(x, false),
+            ConvImpl::Dilated => self.forward_sparse(x),
         }
+    }
+
+    /// `relu(forward(x))`, with the ReLU fused into the convolution's output pass (and
+    /// its mask into the backward) under [`ConvImpl::Dilated`].
+    pub fn forward_relu(&self, x: Tensor<3>) -> Tensor<3> {
+        match self.imp {
+            ConvImpl::Dilated if self.dilated_runs(&x) => self.forward_dilated(x, true),
+            _ => burn::tensor::activation::relu(self.forward(x)),
+        }
+    }
+
+    fn dilated_runs(&self, x: &Tensor<3>) -> bool {
+        crate::dilated::op::supports(x.dtype())
+            && crate::dilated::op::supports(self.weight.val().dtype())
+    }
+
+    fn forward_dilated(&self, x: Tensor<3>, relu: bool) -> Tensor<3> {
+        crate::dilated::op::dilated_conv1d(
+            x,
+            self.weight.val(),
+            self.bias.val(),
+            self.dilation,
+            relu,
+        )
     }
 
     fn forward_burn(&self, x: Tensor<3>) -> Tensor<3> {
@@ -336,6 +392,12 @@ mod tests {
     }
 
     #[test]
+    fn dilated_matches_pytorch_padding_check() {
+        check_padding(4, 2, K4D2, ConvImpl::Dilated);
+        check_padding(4, 1, K4D1, ConvImpl::Dilated);
+    }
+
+    #[test]
     fn useful_taps_of_last_magnet_layer_are_the_six_central_ones() {
         assert_eq!(useful_taps(20, 64, 200), 7..13);
         assert_eq!(useful_taps(16, 32, 200), 2..14);
@@ -473,6 +535,96 @@ mod tests {
             let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
             let sparse = conv.clone().with_imp(ConvImpl::Sparse);
             let got = run(&sparse, &x, &probe, |c, x| c.forward(x));
+            assert_outs_close(got, &reference, &what);
+        }
+    }
+
+    /// max |a − b| / max |b| over the tensor.
+    fn rel_err(a: TensorData, b: TensorData, what: &str) -> f32 {
+        assert_eq!(a.shape(), b.shape(), "{what}: shapes");
+        let scale = max_abs(&b).max(f32::MIN_POSITIVE);
+        let av = a.as_slice::<f32>().expect("f32");
+        let bv = b.as_slice::<f32>().expect("f32");
+        av.iter()
+            .zip(bv)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    }
+
+    /// Output, input, weight and bias gradients of the exact-taps kernel (ReLU fused and
+    /// not) against burn's `conv1d` (+ burn's ReLU), every MagNetS / MagNetXL layer shape
+    /// (2 and 3 input channels), batch 1 and 64, W = 200: the largest relative error of
+    /// each must stay within 1e-4. Prints the worst (`--nocapture`).
+    #[test]
+    fn dilated_gradients_match_burn_conv1d_on_every_magnet_layer_batch_1_and_64() {
+        let device = Device::flex().autodiff();
+        let mut worst = [0.0f32; 4];
+        for (i, (cin, cout, k, d)) in shapes().into_iter().enumerate() {
+            for batch in [1, 64] {
+                for relu in [false, true] {
+                    let seed = 5000 + 100 * i as u64 + batch as u64;
+                    let conv = layer(cin, cout, k, d, seed, &device);
+                    let x = random_tensor([batch, cin, 200], seed + 7, &device);
+                    let probe = random_tensor([batch, cout, 200], seed + 9, &device);
+                    let what = format!("cin {cin} cout {cout} k {k} d {d} b {batch} relu {relu}");
+                    let dil = conv.clone().with_imp(ConvImpl::Dilated);
+                    let got = run(&dil, &x, &probe, |c, x| {
+                        if relu {
+                            c.forward_relu(x)
+                        } else {
+                            c.forward(x)
+                        }
+                    });
+                    // ReLU as y · mask with the mask of the kernel's own output (a constant),
+                    // so that an output within rounding of 0 cannot flip the comparison.
+                    let mask: Vec<f32> = got
+                        .0
+                        .to_data()
+                        .as_slice::<f32>()
+                        .expect("f32")
+                        .iter()
+                        .map(|&v| if !relu || v > 0.0 { 1.0 } else { 0.0 })
+                        .collect();
+                    let mask =
+                        Tensor::<3>::from_data(TensorData::new(mask, [batch, cout, 200]), &device);
+                    let reference = run(&conv, &x, &probe, |c, x| c.forward(x) * mask.clone());
+                    let errs = [
+                        rel_err(got.0.into_data(), reference.0.to_data(), &what),
+                        rel_err(got.1.into_data(), reference.1.to_data(), &what),
+                        rel_err(got.2.into_data(), reference.2.to_data(), &what),
+                        rel_err(got.3.into_data(), reference.3.to_data(), &what),
+                    ];
+                    for (w, e) in worst.iter_mut().zip(errs) {
+                        *w = w.max(e);
+                    }
+                    assert!(
+                        errs.iter().all(|&e| e <= 1e-4),
+                        "{what}: relative errors (y, dx, dw, db) {errs:?}"
+                    );
+                }
+            }
+        }
+        println!("worst relative errors (y, dx, dw, db): {worst:?}");
+    }
+
+    #[test]
+    fn dilated_equals_burn_on_windows_shorter_than_the_taps() {
+        let device = Device::flex().autodiff();
+        let cases = [
+            (64, 128, 20, 64, 16),
+            (2, 3, 2, 7, 4),
+            (3, 4, 3, 8, 5),
+            (3, 4, 4, 1, 3),
+        ];
+        for (i, (cin, cout, k, d, w)) in cases.into_iter().enumerate() {
+            let seed = 177 + 10 * i as u64;
+            let conv = layer(cin, cout, k, d, seed, &device);
+            let x = random_tensor([2, cin, w], seed + 7, &device);
+            let probe = random_tensor([2, cout, w], seed + 9, &device);
+            let what = format!("cin {cin} cout {cout} k {k} d {d} w {w}");
+            let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
+            let dil = conv.clone().with_imp(ConvImpl::Dilated);
+            let got = run(&dil, &x, &probe, |c, x| c.forward(x));
             assert_outs_close(got, &reference, &what);
         }
     }

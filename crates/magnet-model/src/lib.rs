@@ -11,6 +11,7 @@ pub mod artifact;
 pub mod baselines;
 pub mod bench;
 pub mod conv;
+pub mod dilated;
 pub mod error;
 pub mod localizer;
 pub mod magnet;

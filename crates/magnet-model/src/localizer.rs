@@ -147,10 +147,7 @@ impl Localizer {
     ) -> Result<(Vec<[f64; 2]>, Vec<f32>)> {
         let (c, w) = (self.channels(), self.config.window.len);
         let nz = &self.config.normalizer;
-        for (i, v) in buf.iter_mut().enumerate() {
-            let ch = (i / w) % c;
-            *v = (*v - nz.feat_mean[ch]) / nz.feat_std[ch];
-        }
+        self.normalise(buf);
         let x = Tensor::<3>::from_data(TensorData::new(buf.to_vec(), [n, c, w]), &self.device);
         let vec = |t: Tensor<2>| {
             t.into_data()
@@ -168,6 +165,27 @@ impl Localizer {
             .map(|p| nz.target_to_pos([p[0], p[1]]))
             .collect();
         Ok((pos, h))
+    }
+
+    /// Normalises `[n, C, W]` features in place.
+    fn normalise(&self, buf: &mut [f32]) {
+        let (c, w) = (self.channels(), self.config.window.len);
+        let nz = &self.config.normalizer;
+        for (i, v) in buf.iter_mut().enumerate() {
+            let ch = (i / w) % c;
+            *v = (*v - nz.feat_mean[ch]) / nz.feat_std[ch];
+        }
+    }
+
+    /// The allocation-free one-window workspace of this network, when it is a MagNet
+    /// computing with [`ConvImpl::Dilated`].
+    fn plan(&self) -> Option<crate::dilated::plan::MagNetPlan> {
+        match &self.network {
+            Network::MagNet(n) if n.convs.iter().all(|c| c.imp == ConvImpl::Dilated) => {
+                crate::dilated::plan::MagNetPlan::new(n, self.config.window.len).ok()
+            }
+            _ => None,
+        }
     }
 
     /// [`Localizer::forward_raw`] appending the positions to `out`.
@@ -390,6 +408,8 @@ pub struct StreamLocator {
     block: Vec<f64>,
     block_n: usize,
     buf: Vec<f32>,
+    /// One-window workspace (MagNet with the dilated kernel): no allocation per position.
+    plan: Option<crate::dilated::plan::MagNetPlan>,
 }
 
 impl StreamLocator {
@@ -422,6 +442,7 @@ impl StreamLocator {
             block: vec![0.0; loc.channels()],
             block_n: 0,
             buf: Vec::with_capacity(w * loc.channels()),
+            plan: loc.plan(),
         })
     }
 
@@ -487,6 +508,11 @@ impl StreamLocator {
         self.buf.clear();
         for ch in &self.channels {
             self.buf.extend(ch.iter());
+        }
+        if let Some(plan) = self.plan.as_mut() {
+            self.loc.normalise(&mut self.buf);
+            let y = plan.forward(&self.buf);
+            return Ok(Some((t_s, self.loc.config.normalizer.target_to_pos(y))));
         }
         let mut out = Vec::with_capacity(1);
         let mut buf = std::mem::take(&mut self.buf);

@@ -169,7 +169,7 @@ impl MagNet {
     pub fn embed(&self, x: Tensor<3>) -> Tensor<2> {
         let mut h = x; // [b, c_in, t]
         for conv in &self.convs {
-            h = self.relu.forward(conv.forward(h)); // [b, filters, t]
+            h = conv.forward_relu(h); // [b, filters, t], ReLU fused where the impl can
         }
         let [b, c, _] = h.dims();
         let h = h.mean_dim(2).reshape([b, c]); // [b, c_last]
@@ -236,7 +236,7 @@ mod tests {
             (4, 2, [11., 16., 22., 28., 34., 40., 46., 22., 25., 8.]), // pad 3, 3
             (4, 1, [8., 14., 20., 26., 32., 38., 44., 50., 26., 9.]),  // pad 1, 2 (odd total)
         ];
-        for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+        for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
             for (k, d, want) in cases {
                 let mut conv = SameConv1dConfig::new(1, 1, k, d).with_imp(imp).init(&dev);
                 let w: Vec<f32> = (0..k).map(|i| i as f32).collect();

@@ -34,15 +34,10 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let arch = MagNetArch::preset(&a.model)
         .ok_or_else(|| usage(format!("--model `{}` is not one of: s, xl", a.model)))?;
-    let imp = match a.conv.as_str() {
-        "sparse" => ConvImpl::Sparse,
-        "burn" => ConvImpl::Burn,
-        other => {
-            return Err(usage(format!(
-                "--conv `{other}` is not one of: sparse, burn"
-            )));
-        }
-    };
+    let imp: ConvImpl = a
+        .conv
+        .parse()
+        .map_err(|e: String| usage(format!("--conv {e}")))?;
     if a.channels == 0
         || a.window == 0
         || a.seconds.is_nan()
@@ -72,6 +67,16 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             r.infer_b1_ms,
             r.infer_b256_samples_per_s,
             r.train_b64_samples_per_s
+        );
+        println!(
+            "useful work {:.1} MFLOP/window: batch 1 {:.1}, batch 256 {:.1}, training {:.1} GFLOP/s (3x forward) against a measured FP32 FMA peak of {:.1} GFLOP/s ({}, {} threads)",
+            r.useful_mflop_per_window,
+            r.infer_b1_useful_gflops,
+            r.infer_b256_useful_gflops,
+            r.train_b64_useful_gflops,
+            r.fma_peak_gflops,
+            r.simd,
+            r.threads
         );
     }
     Ok(())

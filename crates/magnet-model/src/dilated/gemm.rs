@@ -1,0 +1,373 @@
+//! The one matrix primitive of the dilated convolution, `dst += a · b` on strided f32
+//! slices, in two interchangeable implementations:
+//!
+//! - [`GemmKernel::Simd`] (default): the `gemm` crate (the same version burn-flex links),
+//!   which picks its micro-kernel at run time from the CPU: AVX-512 (compiled in by the
+//!   `x86-v4` feature, which magnet-model turns on), AVX2 + FMA, or scalar.
+//! - [`GemmKernel::Portable`]: plain Rust loops, no SIMD selection at all. Forced with
+//!   [`set_gemm_kernel`] or the environment variable `MAGLOC_PORTABLE_GEMM=1` (read once),
+//!   and tested against the SIMD path.
+//!
+//! Also here: [`fma_peak_gflops`], this CPU's measured FP32 FMA throughput, the limit the
+//! benchmark's GFLOP/s are compared with.
+//!
+//! This is the only module of the crate with `unsafe`: the call into `gemm` (whose API
+//! takes raw pointers; every bound is checked on the slices before the call) and the calls
+//! of the FMA loops compiled for a CPU feature (made only after detecting the feature).
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// Which implementation [`gemm_acc`] uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GemmKernel {
+    /// The `gemm` crate: SIMD micro-kernels chosen at run time (AVX-512 / AVX2+FMA / scalar).
+    Simd,
+    /// Plain Rust loops (the portable reference).
+    Portable,
+}
+
+const UNSET: u8 = 0;
+const SIMD: u8 = 1;
+const PORTABLE: u8 = 2;
+static KERNEL: AtomicU8 = AtomicU8::new(UNSET);
+
+/// The implementation in use: set by [`set_gemm_kernel`], else `Portable` when the
+/// environment variable `MAGLOC_PORTABLE_GEMM` is `1` (or `true`), else `Simd`.
+pub fn gemm_kernel() -> GemmKernel {
+    match KERNEL.load(Ordering::Relaxed) {
+        SIMD => GemmKernel::Simd,
+        PORTABLE => GemmKernel::Portable,
+        _ => {
+            let portable = std::env::var("MAGLOC_PORTABLE_GEMM")
+                .is_ok_and(|v| v == "1" || v.eq_ignore_ascii_case("true"));
+            let k = if portable {
+                GemmKernel::Portable
+            } else {
+                GemmKernel::Simd
+            };
+            // A concurrent set_gemm_kernel wins over the environment.
+            let _ = KERNEL.compare_exchange(
+                UNSET,
+                if portable { PORTABLE } else { SIMD },
+                Ordering::Relaxed,
+                Ordering::Relaxed,
+            );
+            k
+        }
+    }
+}
+
+/// Selects the implementation of [`gemm_acc`] for the whole process.
+pub fn set_gemm_kernel(kernel: GemmKernel) {
+    let v = match kernel {
+        GemmKernel::Simd => SIMD,
+        GemmKernel::Portable => PORTABLE,
+    };
+    KERNEL.store(v, Ordering::Relaxed);
+}
+
+/// The SIMD level the `gemm` crate can use on this CPU: "avx512f" (only when built with
+/// the `x86-v4` feature, as magnet-model is), "avx2+fma", or "scalar".
+pub fn simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "avx2+fma";
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        return "neon";
+    }
+    #[allow(unreachable_code)]
+    "scalar"
+}
+
+/// A strided read-only matrix: element (i, j) is `data[i·rs + j·cs]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Mat<'a> {
+    pub data: &'a [f32],
+    pub rs: usize,
+    pub cs: usize,
+}
+
+/// Index one past the last element an `rows × cols` matrix with strides (rs, cs) touches.
+fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
+    (rows - 1) * rs + (cols - 1) * cs + 1
+}
+
+/// `dst[m × n] += a[m × k] · b[k × n]`, dst element (i, j) at `dst[i·dst_rs + j·dst_cs]`.
+///
+/// # Panics
+/// If a matrix reaches past the end of its slice (a bug of the caller: all shapes here
+/// are computed from the convolution geometry).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_acc(
+    kernel: GemmKernel,
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    dst_rs: usize,
+    dst_cs: usize,
+    a: Mat<'_>,
+    b: Mat<'_>,
+) {
+    if m == 0 || n == 0 || k == 0 {
+        return;
+    }
+    assert!(extent(m, n, dst_rs, dst_cs) <= dst.len(), "gemm_acc: dst");
+    assert!(extent(m, k, a.rs, a.cs) <= a.data.len(), "gemm_acc: a");
+    assert!(extent(k, n, b.rs, b.cs) <= b.data.len(), "gemm_acc: b");
+    match kernel {
+        GemmKernel::Simd => simd(m, n, k, dst, dst_rs, dst_cs, a, b),
+        GemmKernel::Portable => portable(m, n, k, dst, dst_rs, dst_cs, a, b),
+    }
+}
+
+#[allow(unsafe_code, clippy::too_many_arguments)]
+fn simd(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    dst_rs: usize,
+    dst_cs: usize,
+    a: Mat<'_>,
+    b: Mat<'_>,
+) {
+    // SAFETY: `gemm_acc` checked that every element the three strided matrices address lies
+    // inside its slice (extent ≤ len, strides and sizes non-negative and m, n, k ≥ 1), so all
+    // reads and writes are in bounds; `dst` is a unique `&mut` borrow and `a`, `b` shared
+    // borrows, so dst overlaps neither; strides fit in isize because the extents fit in a
+    // slice length. The types are f32 (gemm's f32 path). Parallelism::None: single-threaded,
+    // a fixed order of operations (deterministic).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            dst_cs as isize,
+            dst_rs as isize,
+            true,
+            a.data.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.data.as_ptr(),
+            b.cs as isize,
+            b.rs as isize,
+            1.0f32,
+            1.0f32,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn portable(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    dst_rs: usize,
+    dst_cs: usize,
+    a: Mat<'_>,
+    b: Mat<'_>,
+) {
+    for i in 0..m {
+        for p in 0..k {
+            let aip = a.data[i * a.rs + p * a.cs];
+            if b.cs == 1 && dst_cs == 1 {
+                let brow = &b.data[p * b.rs..p * b.rs + n];
+                let drow = &mut dst[i * dst_rs..i * dst_rs + n];
+                for (d, &bv) in drow.iter_mut().zip(brow) {
+                    *d += aip * bv;
+                }
+            } else {
+                for j in 0..n {
+                    dst[i * dst_rs + j * dst_cs] += aip * b.data[p * b.rs + j * b.cs];
+                }
+            }
+        }
+    }
+}
+
+/// Independent FMA chains per loop: enough to cover the FMA latency on two ports.
+const CHAINS: usize = 16;
+
+/// `iters` rounds of `acc = acc·m + a` on `CHAINS` vectors of `LANES` lanes each: 2 FLOP
+/// per lane and round. Plain Rust; the target features below let LLVM emit one vector FMA
+/// per chain and round.
+#[inline(always)]
+fn fma_rounds<const N: usize>(iters: u64, m: f32, a: f32) -> f32 {
+    let mut acc = [0.0f32; N];
+    for (i, v) in acc.iter_mut().enumerate() {
+        *v = i as f32 * 1e-3;
+    }
+    for _ in 0..iters {
+        for v in acc.iter_mut() {
+            *v = v.mul_add(m, a);
+        }
+    }
+    acc.iter().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fma_avx512(iters: u64, m: f32, a: f32) -> f32 {
+    fma_rounds::<{ CHAINS * 16 }>(iters, m, a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn fma_avx2(iters: u64, m: f32, a: f32) -> f32 {
+    fma_rounds::<{ CHAINS * 8 }>(iters, m, a)
+}
+
+/// FLOPs of one `fma_loop(iters)` call on this CPU's widest FMA, and the call.
+#[allow(unsafe_code)]
+fn fma_loop(iters: u64) -> (u64, f32) {
+    let (m, a) = (
+        std::hint::black_box(0.999_999f32),
+        std::hint::black_box(1e-6f32),
+    );
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (detected just above), the only feature
+            // `fma_avx512` is compiled for.
+            let r = unsafe { fma_avx512(iters, m, a) };
+            return (iters * (CHAINS * 16 * 2) as u64, r);
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (detected just above), the features
+            // `fma_avx2` is compiled for.
+            let r = unsafe { fma_avx2(iters, m, a) };
+            return (iters * (CHAINS * 8 * 2) as u64, r);
+        }
+    }
+    (
+        iters * (CHAINS * 4 * 2) as u64,
+        fma_rounds::<{ CHAINS * 4 }>(iters, m, a),
+    )
+}
+
+/// This CPU's FP32 FMA throughput in GFLOP/s on `threads` threads running at once (an
+/// FMA = 2 FLOP), with the widest FMA the CPU has (AVX-512, AVX2+FMA, else whatever the
+/// portable loop compiles to), over about `seconds` (best of a few rounds).
+pub fn fma_peak_gflops(threads: usize, seconds: f64) -> f64 {
+    let threads = threads.max(1);
+    // Calibrate the rounds so one call takes ~20 ms on this thread.
+    let mut iters = 1u64 << 16;
+    loop {
+        let t = std::time::Instant::now();
+        std::hint::black_box(fma_loop(iters));
+        let e = t.elapsed().as_secs_f64();
+        if e > 0.02 || iters > 1 << 34 {
+            iters = ((iters as f64) * 0.02 / e.max(1e-9)).max(1.0) as u64;
+            break;
+        }
+        iters *= 4;
+    }
+    let rounds = ((seconds / 0.02).ceil() as usize).clamp(1, 500);
+    let mut best = 0.0f64;
+    for _ in 0..rounds {
+        let t = std::time::Instant::now();
+        let flops: u64 = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..threads)
+                .map(|_| s.spawn(move || std::hint::black_box(fma_loop(iters)).0))
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap_or(0)).sum()
+        });
+        best = best.max(flops as f64 / t.elapsed().as_secs_f64() * 1e-9);
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    #[test]
+    fn simd_and_portable_agree_on_strided_matrices() {
+        // a: 7×5 with (rs, cs) = (1, 9) (column-major-ish), b: 5×11 row-major with rs 13,
+        // dst: 7×11 with rs 12 (a padded row), every stride kind the convolution uses.
+        let (m, n, k) = (7, 11, 5);
+        let a = lcg(9 * 5 + 7, 1);
+        let b = lcg(13 * 5, 2);
+        let init = lcg(12 * 7, 3);
+        let am = Mat {
+            data: &a,
+            rs: 1,
+            cs: 9,
+        };
+        let bm = Mat {
+            data: &b,
+            rs: 13,
+            cs: 1,
+        };
+        let mut d1 = init.clone();
+        simd(m, n, k, &mut d1, 12, 1, am, bm);
+        let mut d2 = init.clone();
+        portable(m, n, k, &mut d2, 12, 1, am, bm);
+        for i in 0..m {
+            for j in 0..n {
+                let want: f32 =
+                    init[i * 12 + j] + (0..k).map(|p| a[i + p * 9] * b[p * 13 + j]).sum::<f32>();
+                assert!((d1[i * 12 + j] - want).abs() < 1e-5, "simd ({i}, {j})");
+                assert!((d2[i * 12 + j] - want).abs() < 1e-5, "portable ({i}, {j})");
+            }
+        }
+        // Padding columns of dst are untouched.
+        assert_eq!(d1[11], init[11]);
+        assert_eq!(d2[11], init[11]);
+    }
+
+    #[test]
+    #[should_panic(expected = "gemm_acc: b")]
+    fn gemm_acc_rejects_a_matrix_past_its_slice() {
+        let a = [0.0f32; 4];
+        let b = [0.0f32; 3];
+        let mut d = [0.0f32; 4];
+        let am = Mat {
+            data: &a,
+            rs: 2,
+            cs: 1,
+        };
+        let bm = Mat {
+            data: &b,
+            rs: 2,
+            cs: 1,
+        };
+        gemm_acc(GemmKernel::Simd, 2, 2, 2, &mut d, 2, 1, am, bm);
+    }
+
+    #[test]
+    fn fma_peak_is_positive() {
+        assert!(fma_peak_gflops(1, 0.01) > 0.1);
+    }
+
+    #[test]
+    fn simd_level_is_named() {
+        assert!(["avx512f", "avx2+fma", "neon", "scalar"].contains(&simd_level()));
+    }
+}

@@ -1,0 +1,603 @@
+//! Exact-taps dilated 1-D convolution with PyTorch `padding='same'`, on f32 slices in
+//! `[batch, channels, time]` layout, forward and backward.
+//!
+//! A tap `j` has offset `o = j·d − left` (left = d·(k−1)/2, PyTorch's rule); it reads a
+//! real sample only at the output positions `t` with `0 ≤ t + o < W`, one contiguous range.
+//! Per sample and per such tap the forward is one GEMM over exactly that range,
+//!
+//! ```text
+//! y[:, t0..t1] += W_j[out, in] · x[:, t0+o..t1+o]
+//! ```
+//!
+//! after the output rows are filled with the bias, and the ReLU is applied in the same
+//! pass over the output (no padded buffer, no multiply by zero padding, no separate bias or
+//! ReLU pass). The backward uses the same ranges: with `g = dy ⊙ [y > 0]` (the ReLU mask
+//! fused into one pass), `dx[:, t0+o..t1+o] += W_jᵀ · g[:, t0..t1]`,
+//! `dW_j += g[:, t0..t1] · x[:, t0+o..t1+o]ᵀ`, `db = Σ_t g`.
+//!
+//! Threads (rayon's pool, the one burn-flex uses): the forward and the input gradient split
+//! over samples (or, for one sample, over output rows), which write disjoint outputs; the
+//! weight and bias gradients are summed per fixed chunk of samples (the chunking depends
+//! only on the batch size, never on the thread count) and the chunk sums are added in chunk
+//! order, so every result is bitwise the same on 1 or 2 threads.
+//!
+//! [`op`] registers this as a burn operation on the Flex backend with its own autodiff
+//! backward; [`plan`] runs a whole MagNet on one window without allocating per call.
+
+pub mod gemm;
+pub mod op;
+pub mod plan;
+
+use rayon::prelude::*;
+
+use self::gemm::{GemmKernel, Mat, gemm_acc, gemm_kernel};
+use crate::conv::same_padding;
+
+/// One tap that reads real samples: output positions `out_start..out_start + len` read
+/// input positions `in_start..in_start + len`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tap {
+    /// Tap index j in `0..kernel`.
+    pub index: usize,
+    /// First output position.
+    pub out_start: usize,
+    /// First input position (= out_start + offset).
+    pub in_start: usize,
+    /// Number of positions (W − |offset|).
+    pub len: usize,
+}
+
+/// The taps of a 'same' convolution (kernel `k`, dilation `d`) that read at least one real
+/// sample of a length-`width` input, with their exact ranges.
+pub fn taps(kernel: usize, dilation: usize, width: usize) -> Vec<Tap> {
+    let (left, _) = same_padding(kernel, dilation);
+    (0..kernel)
+        .filter_map(|j| {
+            let o = (j * dilation) as i64 - left as i64;
+            let len = width as i64 - o.abs();
+            (len > 0).then(|| Tap {
+                index: j,
+                out_start: (-o).max(0) as usize,
+                in_start: o.max(0) as usize,
+                len: len as usize,
+            })
+        })
+        .collect()
+}
+
+/// Shape of one convolution call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvDims {
+    /// Samples.
+    pub batch: usize,
+    /// Input channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Window length W (input = output length).
+    pub width: usize,
+    /// Kernel size k.
+    pub kernel: usize,
+    /// Dilation d.
+    pub dilation: usize,
+}
+
+impl ConvDims {
+    /// Multiply-accumulates of the forward that touch real samples (all samples).
+    pub fn useful_macs(&self) -> u64 {
+        let per_sample: usize = taps(self.kernel, self.dilation, self.width)
+            .iter()
+            .map(|t| t.len)
+            .sum();
+        (self.batch * self.cin * self.cout * per_sample) as u64
+    }
+
+    fn x_len(&self) -> usize {
+        self.batch * self.cin * self.width
+    }
+
+    fn y_len(&self) -> usize {
+        self.batch * self.cout * self.width
+    }
+
+    fn w_len(&self) -> usize {
+        self.cout * self.cin * self.kernel
+    }
+}
+
+/// Rows of output below which a single sample is not split over threads.
+const MIN_ROWS_TO_SPLIT: usize = 16;
+
+/// Forward: `y = relu?(conv(x, w) + bias)`, `x` `[batch, cin, W]`, `w` `[cout, cin, k]`
+/// (PyTorch layout), `bias` `[cout]`, `y` `[batch, cout, W]` (every element written).
+///
+/// # Panics
+/// If a slice length disagrees with `dims`.
+pub fn forward(dims: ConvDims, x: &[f32], w: &[f32], bias: &[f32], relu: bool, y: &mut [f32]) {
+    forward_with(gemm_kernel(), dims, x, w, bias, relu, y);
+}
+
+/// [`forward`] with an explicit GEMM implementation.
+pub fn forward_with(
+    kernel: GemmKernel,
+    dims: ConvDims,
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    y: &mut [f32],
+) {
+    assert_eq!(x.len(), dims.x_len(), "dilated::forward: x");
+    assert_eq!(w.len(), dims.w_len(), "dilated::forward: weight");
+    assert_eq!(bias.len(), dims.cout, "dilated::forward: bias");
+    assert_eq!(y.len(), dims.y_len(), "dilated::forward: y");
+    if y.is_empty() {
+        return;
+    }
+    let taps = taps(dims.kernel, dims.dilation, dims.width);
+    forward_taps(kernel, &dims, &taps, x, w, bias, relu, y);
+}
+
+/// [`forward_with`] with the taps precomputed (no allocation).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn forward_taps(
+    kernel: GemmKernel,
+    dims: &ConvDims,
+    taps: &[Tap],
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    y: &mut [f32],
+) {
+    let (xs, ys) = (dims.cin * dims.width, dims.cout * dims.width);
+    if dims.batch > 1 {
+        y.par_chunks_mut(ys)
+            .zip(x.par_chunks(xs))
+            .for_each(|(yb, xb)| forward_rows(kernel, dims, taps, xb, w, bias, relu, yb));
+    } else if dims.cout >= MIN_ROWS_TO_SPLIT && rayon::current_num_threads() > 1 {
+        let half = dims.cout / 2;
+        let (y0, y1) = y.split_at_mut(half * dims.width);
+        let row = dims.cin * dims.kernel;
+        let (w0, w1) = w.split_at(half * row);
+        let (b0, b1) = bias.split_at(half);
+        rayon::join(
+            || forward_rows(kernel, dims, taps, x, w0, b0, relu, y0),
+            || forward_rows(kernel, dims, taps, x, w1, b1, relu, y1),
+        );
+    } else {
+        forward_rows(kernel, dims, taps, x, w, bias, relu, y);
+    }
+}
+
+/// One sample, the output rows of `w`/`bias` (a row block of the full weight): `y` holds
+/// `bias.len()` rows of W.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn forward_rows(
+    kernel: GemmKernel,
+    dims: &ConvDims,
+    taps: &[Tap],
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    y: &mut [f32],
+) {
+    let width = dims.width;
+    let rows = bias.len();
+    for (row, &b) in y.chunks_exact_mut(width).zip(bias) {
+        row.fill(b);
+    }
+    for tap in taps {
+        gemm_acc(
+            kernel,
+            rows,
+            tap.len,
+            dims.cin,
+            &mut y[tap.out_start..],
+            width,
+            1,
+            Mat {
+                data: &w[tap.index..],
+                rs: dims.cin * dims.kernel,
+                cs: dims.kernel,
+            },
+            Mat {
+                data: &x[tap.in_start..],
+                rs: width,
+                cs: 1,
+            },
+        );
+    }
+    if relu {
+        for v in y.iter_mut() {
+            if *v < 0.0 {
+                *v = 0.0;
+            }
+        }
+    }
+}
+
+/// Gradients of one convolution call.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvGrads {
+    /// d loss / d x, `[batch, cin, W]` (when asked for).
+    pub x: Option<Vec<f32>>,
+    /// d loss / d weight, `[cout, cin, k]` (zero on taps that never read a sample).
+    pub weight: Vec<f32>,
+    /// d loss / d bias, `[cout]`.
+    pub bias: Vec<f32>,
+}
+
+/// Samples per chunk of the weight-gradient sum: a function of the batch size only, so the
+/// order of the float additions does not depend on the number of threads.
+fn chunk_samples(batch: usize) -> usize {
+    const CHUNKS: usize = 8;
+    batch.div_ceil(CHUNKS).max(1)
+}
+
+/// Backward of [`forward`]: `y` is the forward's output (after the ReLU when `relu`), `dy`
+/// the gradient of the loss with respect to it. Computes the input gradient only when
+/// `need_x`.
+///
+/// # Panics
+/// If a slice length disagrees with `dims`.
+pub fn backward(
+    dims: ConvDims,
+    x: &[f32],
+    w: &[f32],
+    y: &[f32],
+    dy: &[f32],
+    relu: bool,
+    need_x: bool,
+) -> ConvGrads {
+    backward_with(gemm_kernel(), dims, x, w, y, dy, relu, need_x)
+}
+
+/// [`backward`] with an explicit GEMM implementation.
+#[allow(clippy::too_many_arguments)]
+pub fn backward_with(
+    kernel: GemmKernel,
+    dims: ConvDims,
+    x: &[f32],
+    w: &[f32],
+    y: &[f32],
+    dy: &[f32],
+    relu: bool,
+    need_x: bool,
+) -> ConvGrads {
+    assert_eq!(x.len(), dims.x_len(), "dilated::backward: x");
+    assert_eq!(w.len(), dims.w_len(), "dilated::backward: weight");
+    assert_eq!(y.len(), dims.y_len(), "dilated::backward: y");
+    assert_eq!(dy.len(), dims.y_len(), "dilated::backward: dy");
+    let taps = taps(dims.kernel, dims.dilation, dims.width);
+    let (xs, ys) = (dims.cin * dims.width, dims.cout * dims.width);
+    let tap_size = dims.cout * dims.cin;
+    let chunk = chunk_samples(dims.batch);
+    let mut dx = need_x.then(|| vec![0.0f32; dims.x_len()]);
+
+    // Per chunk: (dW in tap-major layout [tap][cout][cin], db).
+    let work = |c: usize, dx_chunk: Option<&mut [f32]>| -> (Vec<f32>, Vec<f32>) {
+        let b0 = c * chunk;
+        let b1 = (b0 + chunk).min(dims.batch);
+        let mut dwt = vec![0.0f32; taps.len() * tap_size];
+        let mut db = vec![0.0f32; dims.cout];
+        let mut g = vec![0.0f32; ys];
+        let mut dx_chunk = dx_chunk;
+        for b in b0..b1 {
+            let xb = &x[b * xs..(b + 1) * xs];
+            let yb = &y[b * ys..(b + 1) * ys];
+            let dyb = &dy[b * ys..(b + 1) * ys];
+            if relu {
+                for ((gv, &yv), &dv) in g.iter_mut().zip(yb).zip(dyb) {
+                    *gv = if yv > 0.0 { dv } else { 0.0 };
+                }
+            } else {
+                g.copy_from_slice(dyb);
+            }
+            for (acc, row) in db.iter_mut().zip(g.chunks_exact(dims.width)) {
+                *acc += row.iter().sum::<f32>();
+            }
+            if let Some(dxc) = dx_chunk.as_deref_mut() {
+                let dxb = &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs];
+                for tap in &taps {
+                    gemm_acc(
+                        kernel,
+                        dims.cin,
+                        tap.len,
+                        dims.cout,
+                        &mut dxb[tap.in_start..],
+                        dims.width,
+                        1,
+                        Mat {
+                            data: &w[tap.index..],
+                            rs: dims.kernel,
+                            cs: dims.cin * dims.kernel,
+                        },
+                        Mat {
+                            data: &g[tap.out_start..],
+                            rs: dims.width,
+                            cs: 1,
+                        },
+                    );
+                }
+            }
+            for (t, tap) in taps.iter().enumerate() {
+                gemm_acc(
+                    kernel,
+                    dims.cout,
+                    dims.cin,
+                    tap.len,
+                    &mut dwt[t * tap_size..(t + 1) * tap_size],
+                    dims.cin,
+                    1,
+                    Mat {
+                        data: &g[tap.out_start..],
+                        rs: dims.width,
+                        cs: 1,
+                    },
+                    Mat {
+                        data: &xb[tap.in_start..],
+                        rs: 1,
+                        cs: dims.width,
+                    },
+                );
+            }
+        }
+        (dwt, db)
+    };
+
+    let chunks = dims.batch.div_ceil(chunk);
+    let partials: Vec<(Vec<f32>, Vec<f32>)> = match dx.as_deref_mut() {
+        Some(dx) if dims.batch > 0 => dx
+            .par_chunks_mut(chunk * xs)
+            .enumerate()
+            .map(|(c, dxc)| work(c, Some(dxc)))
+            .collect(),
+        _ => (0..chunks).into_par_iter().map(|c| work(c, None)).collect(),
+    };
+
+    // Fixed-order sum of the chunk partials, then [tap][cout][cin] -> [cout][cin][k].
+    let mut dwt = vec![0.0f32; taps.len() * tap_size];
+    let mut bias = vec![0.0f32; dims.cout];
+    for (pw, pb) in &partials {
+        for (a, v) in dwt.iter_mut().zip(pw) {
+            *a += v;
+        }
+        for (a, v) in bias.iter_mut().zip(pb) {
+            *a += v;
+        }
+    }
+    let mut weight = vec![0.0f32; dims.w_len()];
+    for (t, tap) in taps.iter().enumerate() {
+        for (i, &v) in dwt[t * tap_size..(t + 1) * tap_size].iter().enumerate() {
+            weight[i * dims.kernel + tap.index] = v;
+        }
+    }
+    ConvGrads {
+        x: dx,
+        weight,
+        bias,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                (s >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    /// Direct definition: y[b, o, t] = bias[o] + Σ_{i, j} w[o, i, j] · x[b, i, t + j·d − left].
+    fn reference(dims: ConvDims, x: &[f32], w: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
+        let (left, _) = same_padding(dims.kernel, dims.dilation);
+        let wd = dims.width as i64;
+        let mut y = vec![0.0f32; dims.y_len()];
+        for b in 0..dims.batch {
+            for o in 0..dims.cout {
+                for t in 0..dims.width {
+                    let mut acc = bias[o] as f64;
+                    for i in 0..dims.cin {
+                        for j in 0..dims.kernel {
+                            let s = t as i64 + (j * dims.dilation) as i64 - left as i64;
+                            if (0..wd).contains(&s) {
+                                acc += w[(o * dims.cin + i) * dims.kernel + j] as f64
+                                    * x[(b * dims.cin + i) * dims.width + s as usize] as f64;
+                            }
+                        }
+                    }
+                    let v = acc as f32;
+                    y[(b * dims.cout + o) * dims.width + t] = if relu { v.max(0.0) } else { v };
+                }
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn taps_of_last_magnet_layer_are_the_six_central_ones() {
+        let t = taps(20, 64, 200);
+        assert_eq!(
+            t.iter().map(|t| t.index).collect::<Vec<_>>(),
+            (7..13).collect::<Vec<_>>()
+        );
+        // offset −160: outputs 160..200 read inputs 0..40.
+        assert_eq!(
+            t[0],
+            Tap {
+                index: 7,
+                out_start: 160,
+                in_start: 0,
+                len: 40
+            }
+        );
+        let useful: usize = taps(20, 64, 200).iter().map(|t| t.len).sum();
+        assert_eq!(useful, 2 * (40 + 104 + 168));
+    }
+
+    #[test]
+    fn forward_matches_the_definition_with_odd_padding_and_one_row() {
+        for (batch, cin, cout, width, kernel, dilation) in [
+            (3, 2, 5, 17, 4, 1),
+            (1, 3, 1, 10, 4, 2),
+            (1, 4, 20, 9, 3, 8),
+            (2, 1, 2, 3, 5, 1),
+        ] {
+            let dims = ConvDims {
+                batch,
+                cin,
+                cout,
+                width,
+                kernel,
+                dilation,
+            };
+            let x = lcg(dims.x_len(), 1);
+            let w = lcg(dims.w_len(), 2);
+            let bias = lcg(cout, 3);
+            for relu in [false, true] {
+                let mut y = vec![f32::NAN; dims.y_len()];
+                forward(dims, &x, &w, &bias, relu, &mut y);
+                let want = reference(dims, &x, &w, &bias, relu);
+                for (a, b) in y.iter().zip(&want) {
+                    assert!((a - b).abs() < 1e-5, "{dims:?} relu {relu}: {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn portable_gemm_gives_the_same_convolution_and_gradients() {
+        let dims = ConvDims {
+            batch: 3,
+            cin: 8,
+            cout: 16,
+            width: 40,
+            kernel: 9,
+            dilation: 4,
+        };
+        let x = lcg(dims.x_len(), 4);
+        let w = lcg(dims.w_len(), 5);
+        let bias = lcg(dims.cout, 6);
+        let dy = lcg(dims.y_len(), 7);
+        let run = |k| {
+            let mut y = vec![0.0f32; dims.y_len()];
+            forward_with(k, dims, &x, &w, &bias, true, &mut y);
+            let g = backward_with(k, dims, &x, &w, &y, &dy, true, true);
+            (y, g)
+        };
+        let (yp, gp) = run(GemmKernel::Portable);
+        let (ys, gs) = run(GemmKernel::Simd);
+        let close = |a: &[f32], b: &[f32], what: &str| {
+            for (u, v) in a.iter().zip(b) {
+                assert!((u - v).abs() < 1e-4, "{what}: {u} vs {v}");
+            }
+        };
+        close(&yp, &ys, "y");
+        close(gp.x.as_deref().unwrap(), gs.x.as_deref().unwrap(), "dx");
+        close(&gp.weight, &gs.weight, "dw");
+        close(&gp.bias, &gs.bias, "db");
+    }
+
+    #[test]
+    fn backward_matches_finite_differences_of_the_definition() {
+        let dims = ConvDims {
+            batch: 2,
+            cin: 3,
+            cout: 4,
+            width: 12,
+            kernel: 5,
+            dilation: 2,
+        };
+        let x = lcg(dims.x_len(), 8);
+        let w = lcg(dims.w_len(), 9);
+        let bias = lcg(dims.cout, 10);
+        let probe = lcg(dims.y_len(), 11);
+        // loss = Σ probe · y without ReLU (linear, so central differences are exact up to
+        // rounding).
+        let loss = |x: &[f32], w: &[f32], bias: &[f32]| -> f64 {
+            reference(dims, x, w, bias, false)
+                .iter()
+                .zip(&probe)
+                .map(|(a, b)| (a * b) as f64)
+                .sum()
+        };
+        let mut y = vec![0.0f32; dims.y_len()];
+        forward(dims, &x, &w, &bias, false, &mut y);
+        let g = backward(dims, &x, &w, &y, &probe, false, true);
+        let h = 1e-2f32;
+        let fd = |f: &dyn Fn(f32) -> f64| ((f(h) - f(-h)) / (2.0 * h as f64)) as f32;
+        for i in [0, 7, 20, dims.w_len() - 1] {
+            let d = fd(&|e| {
+                let mut w2 = w.clone();
+                w2[i] += e;
+                loss(&x, &w2, &bias)
+            });
+            assert!(
+                (d - g.weight[i]).abs() < 1e-3,
+                "dw[{i}]: {d} vs {}",
+                g.weight[i]
+            );
+        }
+        for i in [0, 5, 30, dims.x_len() - 1] {
+            let d = fd(&|e| {
+                let mut x2 = x.clone();
+                x2[i] += e;
+                loss(&x2, &w, &bias)
+            });
+            let gx = g.x.as_ref().unwrap()[i];
+            assert!((d - gx).abs() < 1e-3, "dx[{i}]: {d} vs {gx}");
+        }
+        for i in 0..dims.cout {
+            let d = fd(&|e| {
+                let mut b2 = bias.clone();
+                b2[i] += e;
+                loss(&x, &w, &b2)
+            });
+            assert!(
+                (d - g.bias[i]).abs() < 1e-3,
+                "db[{i}]: {d} vs {}",
+                g.bias[i]
+            );
+        }
+    }
+
+    #[test]
+    fn gradients_are_bitwise_the_same_on_one_and_two_threads() {
+        let dims = ConvDims {
+            batch: 13,
+            cin: 16,
+            cout: 32,
+            width: 50,
+            kernel: 7,
+            dilation: 2,
+        };
+        let x = lcg(dims.x_len(), 12);
+        let w = lcg(dims.w_len(), 13);
+        let bias = lcg(dims.cout, 14);
+        let dy = lcg(dims.y_len(), 15);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut y = vec![0.0f32; dims.y_len()];
+                forward(dims, &x, &w, &bias, true, &mut y);
+                (y.clone(), backward(dims, &x, &w, &y, &dy, true, true))
+            })
+        };
+        let one = run(1);
+        let two = run(2);
+        assert_eq!(one.0, two.0);
+        assert_eq!(one.1, two.1);
+    }
+}
