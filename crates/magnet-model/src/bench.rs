@@ -354,6 +354,13 @@ mod tests {
             let mut line = format!("{} cin {cin:3} cout {f:3} k {k:2} d {d:2}:", arch.name);
             let burn = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward(x));
             line += &format!(" burn {:7.2} {:7.2}", burn.0 * 1e3, burn.1 * 1e3);
+            let dil = conv.clone().with_imp(ConvImpl::Dilated);
+            let t = bench_layer(&dil, batch, 200, 1.0, |c, x| c.forward_relu(x));
+            line += &format!(" | Dilated+relu {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
+            let t = bench_layer(&conv, batch, 200, 1.0, |c, x| {
+                burn::tensor::activation::relu(c.forward_strategy(x, SparseStrategy::TapConv))
+            });
+            line += &format!(" | TapConv+relu {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
             for s in [SparseStrategy::TapConv, SparseStrategy::OutShift] {
                 let t = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward_strategy(x, s));
                 line += &format!(" | {s:?} {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
