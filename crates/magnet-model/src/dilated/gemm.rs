@@ -200,8 +200,9 @@ fn portable(
     }
 }
 
-/// Independent FMA chains per loop: enough to cover the FMA latency on two ports.
-const CHAINS: usize = 16;
+/// Independent FMA chains per loop: enough to cover the FMA latency (4-5 cycles) on two
+/// ports, few enough to stay in registers with the two constants (16 ymm, 32 zmm).
+const CHAINS: usize = 12;
 
 /// `iters` rounds of `acc = acc·m + a` on `CHAINS` vectors of `LANES` lanes each: 2 FLOP
 /// per lane and round. Plain Rust; the target features below let LLVM emit one vector FMA
@@ -223,7 +224,7 @@ fn fma_rounds<const N: usize>(iters: u64, m: f32, a: f32) -> f32 {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn fma_avx512(iters: u64, m: f32, a: f32) -> f32 {
-    fma_rounds::<{ CHAINS * 16 }>(iters, m, a)
+    fma_rounds::<{ 2 * CHAINS * 16 }>(iters, m, a)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -245,7 +246,7 @@ fn fma_loop(iters: u64) -> (u64, f32) {
             // SAFETY: the CPU has AVX-512F (detected just above), the only feature
             // `fma_avx512` is compiled for.
             let r = unsafe { fma_avx512(iters, m, a) };
-            return (iters * (CHAINS * 16 * 2) as u64, r);
+            return (iters * (2 * CHAINS * 16 * 2) as u64, r);
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {

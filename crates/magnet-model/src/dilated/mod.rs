@@ -135,17 +135,34 @@ pub fn forward_with(
         return;
     }
     let taps = taps(dims.kernel, dims.dilation, dims.width);
-    forward_taps(kernel, &dims, &taps, x, w, bias, relu, y);
+    let wt = tap_major(&dims, &taps, w);
+    forward_taps(kernel, &dims, &taps, x, &wt, bias, relu, y);
 }
 
-/// [`forward_with`] with the taps precomputed (no allocation).
+/// The weight of the useful taps, tap-major: `[tap][cout][cin]` (each tap's matrix
+/// contiguous and row-major, so the GEMM reads it without a strided gather).
+pub(crate) fn tap_major(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
+    let mut wt = Vec::with_capacity(taps.len() * dims.cout * dims.cin);
+    for tap in taps {
+        wt.extend(
+            w[tap.index..]
+                .iter()
+                .step_by(dims.kernel)
+                .take(dims.cout * dims.cin),
+        );
+    }
+    wt
+}
+
+/// [`forward_with`] with the taps and the tap-major weight ([`tap_major`]) precomputed
+/// (no allocation).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn forward_taps(
     kernel: GemmKernel,
     dims: &ConvDims,
     taps: &[Tap],
     x: &[f32],
-    w: &[f32],
+    wt: &[f32],
     bias: &[f32],
     relu: bool,
     y: &mut [f32],
@@ -154,31 +171,30 @@ pub(crate) fn forward_taps(
     if dims.batch > 1 {
         y.par_chunks_mut(ys)
             .zip(x.par_chunks(xs))
-            .for_each(|(yb, xb)| forward_rows(kernel, dims, taps, xb, w, bias, relu, yb));
+            .for_each(|(yb, xb)| forward_rows(kernel, dims, taps, xb, wt, 0, bias, relu, yb));
     } else if dims.cout >= MIN_ROWS_TO_SPLIT && rayon::current_num_threads() > 1 {
         let half = dims.cout / 2;
         let (y0, y1) = y.split_at_mut(half * dims.width);
-        let row = dims.cin * dims.kernel;
-        let (w0, w1) = w.split_at(half * row);
         let (b0, b1) = bias.split_at(half);
         rayon::join(
-            || forward_rows(kernel, dims, taps, x, w0, b0, relu, y0),
-            || forward_rows(kernel, dims, taps, x, w1, b1, relu, y1),
+            || forward_rows(kernel, dims, taps, x, wt, 0, b0, relu, y0),
+            || forward_rows(kernel, dims, taps, x, wt, half, b1, relu, y1),
         );
     } else {
-        forward_rows(kernel, dims, taps, x, w, bias, relu, y);
+        forward_rows(kernel, dims, taps, x, wt, 0, bias, relu, y);
     }
 }
 
-/// One sample, the output rows of `w`/`bias` (a row block of the full weight): `y` holds
-/// `bias.len()` rows of W.
+/// One sample, output rows `row0..row0 + bias.len()` (`bias` is that block of the bias):
+/// `y` holds those rows of W; `wt` is the whole tap-major weight.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn forward_rows(
     kernel: GemmKernel,
     dims: &ConvDims,
     taps: &[Tap],
     x: &[f32],
-    w: &[f32],
+    wt: &[f32],
+    row0: usize,
     bias: &[f32],
     relu: bool,
     y: &mut [f32],
@@ -188,7 +204,8 @@ pub(crate) fn forward_rows(
     for (row, &b) in y.chunks_exact_mut(width).zip(bias) {
         row.fill(b);
     }
-    for tap in taps {
+    let tap_size = dims.cout * dims.cin;
+    for (t, tap) in taps.iter().enumerate() {
         gemm_acc(
             kernel,
             rows,
@@ -198,9 +215,9 @@ pub(crate) fn forward_rows(
             width,
             1,
             Mat {
-                data: &w[tap.index..],
-                rs: dims.cin * dims.kernel,
-                cs: dims.kernel,
+                data: &wt[t * tap_size + row0 * dims.cin..(t + 1) * tap_size],
+                rs: dims.cin,
+                cs: 1,
             },
             Mat {
                 data: &x[tap.in_start..],
@@ -275,6 +292,11 @@ pub fn backward_with(
     let tap_size = dims.cout * dims.cin;
     let chunk = chunk_samples(dims.batch);
     let mut dx = need_x.then(|| vec![0.0f32; dims.x_len()]);
+    let wt = if need_x {
+        tap_major(&dims, &taps, w)
+    } else {
+        Vec::new()
+    };
 
     // Per chunk: (dW in tap-major layout [tap][cout][cin], db).
     let work = |c: usize, dx_chunk: Option<&mut [f32]>| -> (Vec<f32>, Vec<f32>) {
@@ -300,7 +322,7 @@ pub fn backward_with(
             }
             if let Some(dxc) = dx_chunk.as_deref_mut() {
                 let dxb = &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs];
-                for tap in &taps {
+                for (t, tap) in taps.iter().enumerate() {
                     gemm_acc(
                         kernel,
                         dims.cin,
@@ -310,9 +332,9 @@ pub fn backward_with(
                         dims.width,
                         1,
                         Mat {
-                            data: &w[tap.index..],
-                            rs: dims.kernel,
-                            cs: dims.cin * dims.kernel,
+                            data: &wt[t * tap_size..(t + 1) * tap_size],
+                            rs: 1,
+                            cs: dims.cin,
                         },
                         Mat {
                             data: &g[tap.out_start..],

@@ -9,7 +9,7 @@
 use burn::prelude::*;
 
 use super::gemm::{GemmKernel, gemm_kernel};
-use super::{ConvDims, Tap, forward_taps, taps};
+use super::{ConvDims, Tap, forward_taps, tap_major, taps};
 use crate::magnet::MagNet;
 use crate::{ModelError, Result};
 
@@ -17,6 +17,7 @@ use crate::{ModelError, Result};
 struct Layer {
     dims: ConvDims,
     taps: Vec<Tap>,
+    /// Tap-major weight of the useful taps ([`tap_major`]).
     weight: Vec<f32>,
     bias: Vec<f32>,
 }
@@ -100,10 +101,12 @@ impl MagNetPlan {
                 dilation: c.dilation,
             };
             widest = widest.max(cout * width);
+            let taps = taps(kernel, c.dilation, width);
+            let weight = values(c.weight.val(), &format!("conv {i} weight"))?;
             layers.push(Layer {
                 dims,
-                taps: taps(kernel, c.dilation, width),
-                weight: values(c.weight.val(), &format!("conv {i} weight"))?,
+                weight: tap_major(&dims, &taps, &weight),
+                taps,
                 bias: values(c.bias.val(), &format!("conv {i} bias"))?,
             });
         }
