@@ -264,34 +264,43 @@ fn fma_loop(iters: u64) -> (u64, f32) {
 
 /// This CPU's FP32 FMA throughput in GFLOP/s on `threads` threads running at once (an
 /// FMA = 2 FLOP), with the widest FMA the CPU has (AVX-512, AVX2+FMA, else whatever the
-/// portable loop compiles to), over about `seconds` (best of a few rounds).
+/// portable loop compiles to), over about `seconds`. Every thread times many short calls
+/// (~2 ms) and keeps its best rate, so that a call during which another process took the
+/// core doesn't count; the threads' best rates are summed.
 pub fn fma_peak_gflops(threads: usize, seconds: f64) -> f64 {
+    const CALL_S: f64 = 0.002;
     let threads = threads.max(1);
-    // Calibrate the rounds so one call takes ~20 ms on this thread.
-    let mut iters = 1u64 << 16;
+    // Calibrate the rounds so one call takes ~2 ms on this thread.
+    let mut iters = 1u64 << 12;
     loop {
         let t = std::time::Instant::now();
         std::hint::black_box(fma_loop(iters));
         let e = t.elapsed().as_secs_f64();
-        if e > 0.02 || iters > 1 << 34 {
-            iters = ((iters as f64) * 0.02 / e.max(1e-9)).max(1.0) as u64;
+        if e > CALL_S || iters > 1 << 34 {
+            iters = ((iters as f64) * CALL_S / e.max(1e-9)).max(1.0) as u64;
             break;
         }
-        iters *= 4;
+        iters *= 2;
     }
-    let rounds = ((seconds / 0.02).ceil() as usize).clamp(1, 500);
-    let mut best = 0.0f64;
-    for _ in 0..rounds {
-        let t = std::time::Instant::now();
-        let flops: u64 = std::thread::scope(|s| {
-            let hs: Vec<_> = (0..threads)
-                .map(|_| s.spawn(move || std::hint::black_box(fma_loop(iters)).0))
-                .collect();
-            hs.into_iter().map(|h| h.join().unwrap_or(0)).sum()
-        });
-        best = best.max(flops as f64 / t.elapsed().as_secs_f64() * 1e-9);
-    }
-    best
+    let calls = ((seconds / CALL_S).ceil() as usize).clamp(3, 5000);
+    std::thread::scope(|s| {
+        let hs: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(move || {
+                    let mut best = 0.0f64;
+                    for _ in 0..calls {
+                        let t = std::time::Instant::now();
+                        let (flops, r) = fma_loop(iters);
+                        std::hint::black_box(r);
+                        let secs = t.elapsed().as_secs_f64().max(1e-9);
+                        best = best.max(flops as f64 / secs * 1e-9);
+                    }
+                    best
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap_or(0.0)).sum()
+    })
 }
 
 #[cfg(test)]
