@@ -182,6 +182,18 @@ fn portable(
     a: Mat<'_>,
     b: Mat<'_>,
 ) {
+    if a.cs == 1 && b.rs == 1 {
+        // Both operands contiguous along k (the weight gradient): dot products.
+        for i in 0..m {
+            let arow = &a.data[i * a.rs..i * a.rs + k];
+            for j in 0..n {
+                let bcol = &b.data[j * b.cs..j * b.cs + k];
+                let dot: f32 = arow.iter().zip(bcol).map(|(u, v)| u * v).sum();
+                dst[i * dst_rs + j * dst_cs] += dot;
+            }
+        }
+        return;
+    }
     for i in 0..m {
         for p in 0..k {
             let aip = a.data[i * a.rs + p * a.cs];
@@ -345,6 +357,33 @@ mod tests {
                     init[i * 12 + j] + (0..k).map(|p| a[i + p * 9] * b[p * 13 + j]).sum::<f32>();
                 assert!((d1[i * 12 + j] - want).abs() < 1e-5, "simd ({i}, {j})");
                 assert!((d2[i * 12 + j] - want).abs() < 1e-5, "portable ({i}, {j})");
+            }
+        }
+        // The dot-product path (a and b contiguous along k): a 7×5 row-major, b 5×11
+        // column-major.
+        let am = Mat {
+            data: &a,
+            rs: 5,
+            cs: 1,
+        };
+        let bm = Mat {
+            data: &b,
+            rs: 1,
+            cs: 5,
+        };
+        let mut d3 = init.clone();
+        simd(m, n, k, &mut d3, 12, 1, am, bm);
+        let mut d4 = init.clone();
+        portable(m, n, k, &mut d4, 12, 1, am, bm);
+        for i in 0..m {
+            for j in 0..n {
+                let want: f32 =
+                    init[i * 12 + j] + (0..k).map(|p| a[i * 5 + p] * b[p + j * 5]).sum::<f32>();
+                assert!((d3[i * 12 + j] - want).abs() < 1e-5, "simd dot ({i}, {j})");
+                assert!(
+                    (d4[i * 12 + j] - want).abs() < 1e-5,
+                    "portable dot ({i}, {j})"
+                );
             }
         }
         // Padding columns of dst are untouched.
