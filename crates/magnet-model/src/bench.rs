@@ -3,7 +3,10 @@
 //! the median of per-call wall times over `seconds`, after `warmup` seconds (and at
 //! least 3 calls).
 //!
-//! - `infer_b1_ms`: median ms of one forward call, batch 1, no-autodiff model (`valid()`).
+//! - `infer_b1_ms`: median ms of one forward call, batch 1, no-autodiff model (`valid()`);
+//!   with the dilated kernel, the call is [`crate::dilated::plan::MagNetPlan::forward`], the
+//!   allocation-free one-window path the streaming locator uses (the same network and
+//!   kernels); `infer_b1_tensor_ms` is always the burn-tensor forward.
 //! - `infer_b256_samples_per_s`: 256 / median seconds of one forward call, batch 256.
 //! - `train_b64_samples_per_s`: 64 / median seconds of one step = forward, L1 loss on
 //!   (x, y), backward, Adam step (lr 1e-3), batch 64.
@@ -84,8 +87,11 @@ pub struct BenchReport {
     pub threads: usize,
     /// Trainable parameters.
     pub params: usize,
-    /// Median latency of one batch-1 forward call, ms.
+    /// Median latency of one batch-1 forward call, ms (the one-window plan under the
+    /// dilated kernel, see the module doc).
     pub infer_b1_ms: f64,
+    /// Median latency of one batch-1 forward call through burn tensors, ms.
+    pub infer_b1_tensor_ms: f64,
     /// Windows per second of batch-256 forward calls.
     pub infer_b256_samples_per_s: f64,
     /// Windows per second of batch-64 training steps.
@@ -181,9 +187,22 @@ pub fn bench_magnet(
 
     let infer = model.valid();
     let x1 = random_tensor([1, channels, window], &mut rng, &device).inner();
-    let b1 = median_call_seconds(seconds, warmup, || {
+    let b1_tensor = median_call_seconds(seconds, warmup, || {
         let _ = infer.forward(x1.clone()).into_data();
     });
+    let b1 = match crate::dilated::plan::MagNetPlan::new(&infer, window) {
+        Ok(mut plan) if imp == ConvImpl::Dilated => {
+            let x: Vec<f32> = x1
+                .clone()
+                .into_data()
+                .try_into_vec::<f32>()
+                .unwrap_or_default();
+            median_call_seconds(seconds, warmup, || {
+                std::hint::black_box(plan.forward(&x));
+            })
+        }
+        _ => b1_tensor,
+    };
     let x256 = random_tensor([256, channels, window], &mut rng, &device).inner();
     let b256 = median_call_seconds(seconds, warmup, || {
         let _ = infer.forward(x256.clone()).into_data();
@@ -228,6 +247,7 @@ pub fn bench_magnet(
         threads: threads(),
         params,
         infer_b1_ms: b1 * 1e3,
+        infer_b1_tensor_ms: b1_tensor * 1e3,
         infer_b256_samples_per_s: infer_b256,
         train_b64_samples_per_s: train,
     }

@@ -59,12 +59,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&v)?);
     } else {
         println!(
-            "MagNet{} ({} conv, {} threads, {} params): batch 1 {:.2} ms, batch 256 {:.0} windows/s, training batch 64 {:.0} windows/s",
+            "MagNet{} ({} conv, {} threads, {} params): batch 1 {:.2} ms ({:.2} ms through burn tensors), batch 256 {:.0} windows/s, training batch 64 {:.0} windows/s",
             a.model.to_uppercase(),
             a.conv,
             r.threads,
             r.params,
             r.infer_b1_ms,
+            r.infer_b1_tensor_ms,
             r.infer_b256_samples_per_s,
             r.train_b64_samples_per_s
         );

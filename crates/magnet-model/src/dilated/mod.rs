@@ -142,14 +142,13 @@ pub fn forward_with(
 /// The weight of the useful taps, tap-major: `[tap][cout][cin]` (each tap's matrix
 /// contiguous and row-major, so the GEMM reads it without a strided gather).
 pub(crate) fn tap_major(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
-    let mut wt = Vec::with_capacity(taps.len() * dims.cout * dims.cin);
-    for tap in taps {
-        wt.extend(
-            w[tap.index..]
-                .iter()
-                .step_by(dims.kernel)
-                .take(dims.cout * dims.cin),
-        );
+    let size = dims.cout * dims.cin;
+    let mut wt = vec![0.0f32; taps.len() * size];
+    // Reads w once in order (rows of k taps), writes one stream per tap.
+    for (i, row) in w.chunks_exact(dims.kernel).take(size).enumerate() {
+        for (t, tap) in taps.iter().enumerate() {
+            wt[t * size + i] = row[tap.index];
+        }
     }
     wt
 }
@@ -228,9 +227,7 @@ pub(crate) fn forward_rows(
     }
     if relu {
         for v in y.iter_mut() {
-            if *v < 0.0 {
-                *v = 0.0;
-            }
+            *v = v.max(0.0);
         }
     }
 }
