@@ -1,7 +1,8 @@
 //! The exact-taps dilated convolution alone (magnet_model::dilated), forward and backward
 //! (input + weight + bias gradients, ReLU fused), on MagNetXL layer shapes, batch 64 and 1,
 //! W = 200. Throughput is in useful multiply-adds (criterion's "elements").
-//! Run: `RAYON_NUM_THREADS=2 cargo bench --bench conv`.
+//! Run: `RAYON_NUM_THREADS=2 cargo bench --bench conv -- --noplot` (criterion's plots need a
+//! system font, which the ab_glyph-only plotters of this workspace lack).
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use magnet_model::dilated::{ConvDims, backward, forward};
 
