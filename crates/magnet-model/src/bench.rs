@@ -3,10 +3,19 @@
 //! the median of per-call wall times over `seconds`, after `warmup` seconds (and at
 //! least 3 calls).
 //!
-//! - `infer_b1_ms`: median ms of one forward call, batch 1, no-autodiff model (`valid()`).
+//! - `infer_b1_ms`: median ms of one forward call, batch 1, no-autodiff model (`valid()`);
+//!   with the dilated kernel, the call is [`crate::dilated::plan::MagNetPlan::forward`], the
+//!   allocation-free one-window path the streaming locator uses (the same network and
+//!   kernels); `infer_b1_tensor_ms` is always the burn-tensor forward.
 //! - `infer_b256_samples_per_s`: 256 / median seconds of one forward call, batch 256.
 //! - `train_b64_samples_per_s`: 64 / median seconds of one step = forward, L1 loss on
 //!   (x, y), backward, Adam step (lr 1e-3), batch 64.
+//!
+//! Beside them: the useful work (`useful_mflop_per_window`: multiply-adds that read real
+//! samples, as `magnet_torch.py --flops` counts them, × 2) turned into GFLOP/s for each
+//! figure (training counted as 3 × the forward, the usual estimate), and this CPU's
+//! measured FP32 FMA peak on the same threads (`fma_peak_gflops`), so the distance to the
+//! limit is visible.
 //!
 //! The network is [`crate::magnet::MagNet`] (7 × SameConv1d + ReLU, mean over time,
 //! Dense 64 + ReLU, Dense 2) with the layer table of a [`MagNetArch`].
@@ -78,12 +87,49 @@ pub struct BenchReport {
     pub threads: usize,
     /// Trainable parameters.
     pub params: usize,
-    /// Median latency of one batch-1 forward call, ms.
+    /// Median latency of one batch-1 forward call, ms (the one-window plan under the
+    /// dilated kernel, see the module doc).
     pub infer_b1_ms: f64,
+    /// Median latency of one batch-1 forward call through burn tensors, ms.
+    pub infer_b1_tensor_ms: f64,
     /// Windows per second of batch-256 forward calls.
     pub infer_b256_samples_per_s: f64,
     /// Windows per second of batch-64 training steps.
     pub train_b64_samples_per_s: f64,
+    /// Useful forward MFLOP per window (2 × multiply-adds reading real samples, dense
+    /// layers included; bias, ReLU and mean not counted).
+    pub useful_mflop_per_window: f64,
+    /// Useful GFLOP/s of the batch-1 figure.
+    pub infer_b1_useful_gflops: f64,
+    /// Useful GFLOP/s of the batch-256 figure.
+    pub infer_b256_useful_gflops: f64,
+    /// Useful GFLOP/s of the training figure (3 × forward per window).
+    pub train_b64_useful_gflops: f64,
+    /// Measured FP32 FMA peak of this CPU on `threads` threads (GFLOP/s).
+    pub fma_peak_gflops: f64,
+    /// SIMD level the matrix kernels use ("avx512f", "avx2+fma", ...; "portable" when
+    /// forced).
+    pub simd: String,
+}
+
+/// Useful multiply-adds per window of a MagNet (see [`BenchReport::useful_mflop_per_window`]).
+pub fn useful_macs_per_window(arch: &MagNetArch, channels: usize, window: usize) -> u64 {
+    let mut cin = channels;
+    let mut macs = 0u64;
+    for ((&f, &k), &d) in arch.filters.iter().zip(&arch.kernels).zip(&arch.dilations) {
+        let dims = crate::dilated::ConvDims {
+            batch: 1,
+            cin,
+            cout: f,
+            width: window,
+            kernel: k,
+            dilation: d,
+        };
+        macs += dims.useful_macs();
+        cin = f;
+    }
+    let hidden = 64;
+    macs + (cin * hidden + hidden * 2) as u64
 }
 
 /// Median of per-call wall times (seconds) of `f`, over `seconds` after `warmup`
@@ -141,9 +187,22 @@ pub fn bench_magnet(
 
     let infer = model.valid();
     let x1 = random_tensor([1, channels, window], &mut rng, &device).inner();
-    let b1 = median_call_seconds(seconds, warmup, || {
+    let b1_tensor = median_call_seconds(seconds, warmup, || {
         let _ = infer.forward(x1.clone()).into_data();
     });
+    let b1 = match crate::dilated::plan::MagNetPlan::new(&infer, window) {
+        Ok(mut plan) if imp == ConvImpl::Dilated => {
+            let x: Vec<f32> = x1
+                .clone()
+                .into_data()
+                .try_into_vec::<f32>()
+                .unwrap_or_default();
+            median_call_seconds(seconds, warmup, || {
+                std::hint::black_box(plan.forward(&x));
+            })
+        }
+        _ => b1_tensor,
+    };
     let x256 = random_tensor([256, channels, window], &mut rng, &device).inner();
     let b256 = median_call_seconds(seconds, warmup, || {
         let _ = infer.forward(x256.clone()).into_data();
@@ -166,8 +225,21 @@ pub fn bench_magnet(
     }
     let _ = model;
 
+    let mflop = 2.0 * useful_macs_per_window(arch, channels, window) as f64 * 1e-6;
+    let infer_b256 = 256.0 / b256;
+    let train = 64.0 / step;
+    let simd = match crate::dilated::gemm::gemm_kernel() {
+        crate::dilated::gemm::GemmKernel::Portable if imp == ConvImpl::Dilated => "portable",
+        _ => crate::dilated::gemm::simd_level(),
+    };
     BenchReport {
         implementation: "burn-flex".to_string(),
+        useful_mflop_per_window: mflop,
+        infer_b1_useful_gflops: mflop / b1 * 1e-3,
+        infer_b256_useful_gflops: mflop * infer_b256 * 1e-3,
+        train_b64_useful_gflops: 3.0 * mflop * train * 1e-3,
+        fma_peak_gflops: crate::dilated::gemm::fma_peak_gflops(threads(), 0.5),
+        simd: simd.to_string(),
         conv: imp,
         model: arch.name.clone(),
         channels,
@@ -175,8 +247,9 @@ pub fn bench_magnet(
         threads: threads(),
         params,
         infer_b1_ms: b1 * 1e3,
-        infer_b256_samples_per_s: 256.0 / b256,
-        train_b64_samples_per_s: 64.0 / step,
+        infer_b1_tensor_ms: b1_tensor * 1e3,
+        infer_b256_samples_per_s: infer_b256,
+        train_b64_samples_per_s: train,
     }
 }
 
@@ -260,9 +333,18 @@ mod tests {
     }
 
     #[test]
+    fn useful_work_matches_the_peer_bench_flop_counts() {
+        // `magnet_torch.py --flops` (peer-bench README): useful MAC per window, C = 2.
+        let s = MagNetArch::preset("s").expect("preset");
+        let xl = MagNetArch::preset("xl").expect("preset");
+        assert_eq!(useful_macs_per_window(&s, 2, 200), 31_152_384);
+        assert_eq!(useful_macs_per_window(&xl, 2, 200), 60_668_160);
+    }
+
+    #[test]
     fn bench_gives_positive_figures() {
         let s = MagNetArch::preset("s").expect("preset");
-        let r = bench_magnet(&s, 2, 50, ConvImpl::Sparse, 0.0, 0.0);
+        let r = bench_magnet(&s, 2, 50, ConvImpl::Dilated, 0.0, 0.0);
         assert!(r.infer_b1_ms > 0.0 && r.infer_b256_samples_per_s > 0.0);
         assert!(r.train_b64_samples_per_s > 0.0);
     }
@@ -292,6 +374,13 @@ mod tests {
             let mut line = format!("{} cin {cin:3} cout {f:3} k {k:2} d {d:2}:", arch.name);
             let burn = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward(x));
             line += &format!(" burn {:7.2} {:7.2}", burn.0 * 1e3, burn.1 * 1e3);
+            let dil = conv.clone().with_imp(ConvImpl::Dilated);
+            let t = bench_layer(&dil, batch, 200, 1.0, |c, x| c.forward_relu(x));
+            line += &format!(" | Dilated+relu {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
+            let t = bench_layer(&conv, batch, 200, 1.0, |c, x| {
+                burn::tensor::activation::relu(c.forward_strategy(x, SparseStrategy::TapConv))
+            });
+            line += &format!(" | TapConv+relu {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
             for s in [SparseStrategy::TapConv, SparseStrategy::OutShift] {
                 let t = bench_layer(&conv, batch, 200, 1.0, |c, x| c.forward_strategy(x, s));
                 line += &format!(" | {s:?} {:7.2} {:7.2}", t.0 * 1e3, t.1 * 1e3);
@@ -319,7 +408,7 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut rng = Pcg64Mcg::seed_from_u64(0);
         for name in ["s", "xl"] {
-            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
                 let model = MagNetArch::preset(name)
                     .expect("preset")
                     .init(2, imp, &device);
@@ -356,7 +445,7 @@ mod tests {
             .and_then(|s| s.parse().ok())
             .unwrap_or(3.0);
         for name in ["s", "xl"] {
-            for imp in [ConvImpl::Burn, ConvImpl::Sparse] {
+            for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
                 let r = bench_magnet(
                     &MagNetArch::preset(name).expect("preset"),
                     2,
