@@ -193,7 +193,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
     let b = &data.building;
     let [w, h] = b.footprint_m;
     let res = 0.25;
-    let (nx, ny, grid) = data.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
+    let (nx, ny, grid) = data.field.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
     let mut sorted: Vec<f64> = grid.iter().copied().filter(|v| v.is_finite()).collect();
     sorted.sort_by(f64::total_cmp);
     let lo = sorted.get(sorted.len() / 50).copied().unwrap_or(0.0);

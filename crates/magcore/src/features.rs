@@ -32,35 +32,12 @@ impl FeatureSet {
             FeatureSet::Inv => 2,
         }
     }
-
-    /// Name as used on the command line and in configs.
-    pub fn name(self) -> &'static str {
-        match self {
-            FeatureSet::Raw => "raw",
-            FeatureSet::Inv => "inv",
-        }
-    }
 }
 
-impl std::str::FromStr for FeatureSet {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "raw" => Ok(FeatureSet::Raw),
-            "inv" => Ok(FeatureSet::Inv),
-            other => Err(Error::config(
-                "features",
-                format!("`{other}` is not one of: inv, raw"),
-            )),
-        }
-    }
-}
-
-impl std::fmt::Display for FeatureSet {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::named_enum!(FeatureSet, key = "features", error = Error, {
+    Inv => "inv",
+    Raw => "raw",
+});
 
 /// Features of one trace, channel-major: `data[c * n_samples + t]`.
 ///

@@ -57,6 +57,7 @@ pub mod gravity;
 pub mod io;
 pub mod knn;
 pub mod metrics;
+pub mod names;
 pub mod normalize;
 pub mod pipeline;
 pub mod positioning;

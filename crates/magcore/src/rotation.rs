@@ -208,28 +208,10 @@ pub enum RotationMode {
     RawAccel,
 }
 
-impl FromStr for RotationMode {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "mag_and_gravity" => Ok(RotationMode::MagAndGravity),
-            "raw_accel" => Ok(RotationMode::RawAccel),
-            other => Err(Error::config(
-                "rotation_mode",
-                format!("`{other}` is not one of: mag_and_gravity, raw_accel"),
-            )),
-        }
-    }
-}
-
-impl fmt::Display for RotationMode {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            RotationMode::MagAndGravity => "mag_and_gravity",
-            RotationMode::RawAccel => "raw_accel",
-        })
-    }
-}
+crate::named_enum!(RotationMode, key = "rotation_mode", error = Error, {
+    MagAndGravity => "mag_and_gravity",
+    RawAccel => "raw_accel",
+});
 
 /// `Rz(γ)·Ry(β)·Rx(α)` from angles in radians.
 fn xyz(a: [f64; 3]) -> Rotation3<f64> {

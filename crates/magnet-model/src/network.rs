@@ -30,16 +30,6 @@ pub enum Arch {
 }
 
 impl Arch {
-    /// Name as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Arch::S => "s",
-            Arch::Xl => "xl",
-            Arch::Cnn => "cnn",
-            Arch::Lstm => "lstm",
-        }
-    }
-
     /// The network of this architecture for `in_channels` inputs; `layers` replaces the
     /// conv table of S/XL/CNN (an error for LSTM).
     pub fn network(
@@ -67,27 +57,12 @@ impl Arch {
     }
 }
 
-impl std::str::FromStr for Arch {
-    type Err = ModelError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "s" => Ok(Arch::S),
-            "xl" => Ok(Arch::Xl),
-            "cnn" => Ok(Arch::Cnn),
-            "lstm" => Ok(Arch::Lstm),
-            other => Err(ModelError::config(
-                "arch",
-                format!("`{other}` is not one of: s, xl, cnn, lstm"),
-            )),
-        }
-    }
-}
-
-impl std::fmt::Display for Arch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+magcore::named_enum!(Arch, key = "arch", error = ModelError, {
+    S => "s",
+    Xl => "xl",
+    Cnn => "cnn",
+    Lstm => "lstm",
+});
 
 /// Everything needed to rebuild a [`Network`] (stored in an artifact's config.json).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

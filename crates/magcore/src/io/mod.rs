@@ -19,7 +19,6 @@
 //! ```
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -51,33 +50,12 @@ pub enum Format {
     Csv,
 }
 
-impl FromStr for Format {
-    type Err = Error;
-
-    fn from_str(s: &str) -> Result<Self> {
-        match s.to_ascii_lowercase().as_str() {
-            "auto" => Ok(Format::Auto),
-            "magpie" => Ok(Format::Magpie),
-            "ilc" | "ilc20" => Ok(Format::Ilc),
-            "csv" => Ok(Format::Csv),
-            _ => Err(Error::config(
-                "format",
-                format!("unknown format {s:?}; use auto, magpie, ilc or csv"),
-            )),
-        }
-    }
-}
-
-impl std::fmt::Display for Format {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Format::Auto => "auto",
-            Format::Magpie => "magpie",
-            Format::Ilc => "ilc",
-            Format::Csv => "csv",
-        })
-    }
-}
+crate::named_enum!(Format, key = "format", error = Error, ignore_case = true, {
+    Auto => "auto",
+    Magpie => "magpie",
+    Ilc => "ilc" | "ilc20",
+    Csv => "csv",
+});
 
 /// Options of [`read`] (serde: all keys optional, unknown keys rejected).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -84,19 +84,6 @@ impl SynthData {
     pub fn field(&self) -> &Field {
         &self.field
     }
-
-    /// |B| of the static field on a grid at height `z`; see [`Field::magnitude_grid`].
-    pub fn magnitude_grid(
-        &self,
-        x0: f64,
-        x1: f64,
-        y0: f64,
-        y1: f64,
-        res_m: f64,
-        z: f64,
-    ) -> (usize, usize, Vec<f64>) {
-        self.field.magnitude_grid(x0, x1, y0, y1, res_m, z)
-    }
 }
 
 /// Independent RNG stream `k` of `seed`.

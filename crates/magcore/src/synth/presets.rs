@@ -33,27 +33,9 @@ impl Preset {
     /// All presets, smallest first.
     pub const ALL: [Preset; 3] = [Preset::SimCsl, Preset::SimTalbot, Preset::SimLoomis];
 
-    /// The preset's name (`sim-csl`, `sim-talbot`, `sim-loomis`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::SimCsl => "sim-csl",
-            Preset::SimTalbot => "sim-talbot",
-            Preset::SimLoomis => "sim-loomis",
-        }
-    }
-
-    /// Looks a preset up by name; the error lists the allowed names.
+    /// Looks a preset up by name (as `str::parse`); the error lists the allowed names.
     pub fn from_name(name: &str) -> Result<Preset> {
-        Preset::ALL
-            .into_iter()
-            .find(|p| p.name() == name)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
-                Error::config(
-                    "preset",
-                    format!("unknown preset {name:?}; allowed: {}", names.join(", ")),
-                )
-            })
+        name.parse()
     }
 
     /// The preset's fixed default seed.
@@ -133,19 +115,11 @@ struct Layout {
     stairs: usize,
 }
 
-impl std::fmt::Display for Preset {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Preset {
-    type Err = Error;
-
-    fn from_str(s: &str) -> Result<Preset> {
-        Preset::from_name(s)
-    }
-}
+crate::named_enum!(Preset, key = "preset", error = Error, {
+    SimCsl => "sim-csl",
+    SimTalbot => "sim-talbot",
+    SimLoomis => "sim-loomis",
+});
 
 #[cfg(test)]
 mod tests {
