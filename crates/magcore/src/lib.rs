@@ -66,6 +66,8 @@ pub mod rotation;
 pub mod split;
 pub mod stats;
 pub mod synth;
+#[cfg(test)]
+mod testing;
 pub mod trace;
 pub mod window;
 

@@ -173,6 +173,7 @@ impl StreamGravity {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::err_containing;
     use crate::trace::TraceMeta;
     use nalgebra::UnitQuaternion;
     use rand::SeedableRng;
@@ -253,37 +254,33 @@ mod tests {
         (s / est.len() as f64).sqrt().to_degrees()
     }
 
+    /// The rms direction error of `cfg`'s up-vectors on the shaking phone, degrees.
+    fn shaking_error_deg(cfg: &GravityConfig) -> f64 {
+        let (trace, truth) = shaking_trace();
+        let e = rms_deg(&estimate_up(cfg, &trace).unwrap(), &truth);
+        eprintln!("{cfg:?}: rms direction error {e:.3}°");
+        e
+    }
+
     #[test]
     fn zero_phase_butterworth_tracks_a_shaking_phone_within_3_degrees() {
-        let (trace, truth) = shaking_trace();
-        let up = estimate_up(&GravityConfig::default(), &trace).unwrap();
-        let e = rms_deg(&up, &truth);
-        eprintln!("rms direction error {e:.3}°");
+        let e = shaking_error_deg(&GravityConfig::default());
         assert!(e < 3.0, "rms {e}°");
     }
 
     #[test]
     fn causal_butterworth_lags_more_than_zero_phase() {
-        let (trace, truth) = shaking_trace();
-        let causal = GravityConfig::Butterworth {
+        let e_c = shaking_error_deg(&GravityConfig::Butterworth {
             cutoff_hz: 0.5,
             zero_phase: false,
-        };
-        let e_c = rms_deg(&estimate_up(&causal, &trace).unwrap(), &truth);
-        let e_z = rms_deg(
-            &estimate_up(&GravityConfig::default(), &trace).unwrap(),
-            &truth,
-        );
-        eprintln!("causal {e_c:.3}°, zero-phase {e_z:.3}°");
+        });
+        let e_z = shaking_error_deg(&GravityConfig::default());
         assert!(e_c > e_z && e_c < 6.0, "causal {e_c}°, zero-phase {e_z}°");
     }
 
     #[test]
     fn madgwick_tracks_a_shaking_phone_within_2_degrees() {
-        let (trace, truth) = shaking_trace();
-        let up = estimate_up(&GravityConfig::Madgwick { beta: 0.041 }, &trace).unwrap();
-        let e = rms_deg(&up, &truth);
-        eprintln!("rms direction error {e:.3}°");
+        let e = shaking_error_deg(&GravityConfig::Madgwick { beta: 0.041 });
         assert!(e < 2.0, "rms {e}°");
     }
 
@@ -298,12 +295,10 @@ mod tests {
     fn madgwick_without_gyro_says_use_butterworth() {
         let (mut trace, _) = shaking_trace();
         trace.gyro_rads = None;
-        let err = estimate_up(&GravityConfig::Madgwick { beta: 0.05 }, &trace)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("butterworth") && err.contains("synthetic"),
-            "{err}"
+        let madgwick = GravityConfig::Madgwick { beta: 0.05 };
+        err_containing(
+            estimate_up(&madgwick, &trace),
+            &["butterworth", "synthetic"],
         );
     }
 
@@ -330,11 +325,6 @@ mod tests {
         assert!(text.contains("kind = \"madgwick\""), "{text}");
         assert_eq!(toml::from_str::<GravityConfig>(&text).unwrap(), cfg);
         let bad = "kind = \"butterworth\"\ncutoff_hz = 1.0\nzero_phase = true\ncutof = 2.0\n";
-        assert!(
-            toml::from_str::<GravityConfig>(bad)
-                .unwrap_err()
-                .to_string()
-                .contains("unknown field")
-        );
+        err_containing(toml::from_str::<GravityConfig>(bad), &["unknown field"]);
     }
 }

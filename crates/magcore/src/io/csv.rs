@@ -362,7 +362,14 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::err_containing;
     use approx::assert_relative_eq;
+
+    /// The error of parsing `text` as the file `name`, checked to contain each of `fragments`.
+    fn parse_err(text: &str, name: &str, fragments: &[&str]) -> String {
+        let o = ReadOptions::default();
+        err_containing(parse_str(text, Path::new(name), &o), fragments)
+    }
 
     const EXAMPLE: &str = "# walk 1\nt,mx,my,mz,ax,ay,az,gx,gy,gz,x,y\n\
 0.00,21.4,-33.9,-28.7,0.31,9.62,1.72,0.012,-0.087,0.204,12.50,-4.20\n\
@@ -416,45 +423,35 @@ mod tests {
 
     #[test]
     fn a_bad_number_names_file_line_and_column() {
-        let text = EXAMPLE.replace("9.70", "nine");
-        let err = parse_str(&text, Path::new("w.csv"), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.starts_with("w.csv:4:") && err.contains("column 6 (ay)"),
-            "{err}"
+        let err = parse_err(
+            &EXAMPLE.replace("9.70", "nine"),
+            "w.csv",
+            &["column 6 (ay)"],
         );
+        assert!(err.starts_with("w.csv:4:"), "{err}");
     }
 
     #[test]
     fn header_problems_are_errors() {
-        let o = ReadOptions::default();
-        let e = parse_str("t,mx,my,mz,ax,ay,az,x\n", Path::new("h.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("h.csv:1:") && e.contains("column y"), "{e}");
-        let e = parse_str("t,mx,my,mz,ax,ay,az,x,y,speed\n", Path::new("h.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("column 10 is unknown"), "{e}");
-        let e = parse_str("t,mx,my,mz,ax,ay,az,x,y,gx\n", Path::new("h.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("gx,gy,gz"), "{e}");
-        assert!(parse_str("", Path::new("h.csv"), &o).is_err());
+        parse_err(
+            "t,mx,my,mz,ax,ay,az,x\n",
+            "h.csv",
+            &["h.csv:1:", "column y"],
+        );
+        parse_err(
+            "t,mx,my,mz,ax,ay,az,x,y,speed\n",
+            "h.csv",
+            &["column 10 is unknown"],
+        );
+        parse_err("t,mx,my,mz,ax,ay,az,x,y,gx\n", "h.csv", &["gx,gy,gz"]);
+        parse_err("", "h.csv", &[]);
     }
 
     #[test]
     fn short_rows_and_backwards_time() {
         let o = ReadOptions::default();
         let text = format!("{EXAMPLE}0.06,1,2\n");
-        let e = parse_str(&text, Path::new("r.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("r.csv:6:") && e.contains("12 comma-separated"),
-            "{e}"
-        );
+        parse_err(&text, "r.csv", &["r.csv:6:", "12 comma-separated"]);
         let text = format!(
             "{EXAMPLE}0.01,21.4,-33.9,-28.7,0.31,9.62,1.72,0.012,-0.087,0.204,12.50,-4.20\n"
         );
@@ -477,14 +474,11 @@ mod tests {
 
     #[test]
     fn out_of_range_values_name_line_and_column() {
-        let o = ReadOptions::default();
         let text = EXAMPLE.replace("-34.1", "-3.41e7");
-        let e = parse_str(&text, Path::new("b.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("b.csv:4:") && e.contains("at most 1e5 µT in column 3 (my)"),
-            "{e}"
+        parse_err(
+            &text,
+            "b.csv",
+            &["b.csv:4:", "at most 1e5 µT in column 3 (my)"],
         );
     }
 
@@ -502,18 +496,11 @@ mod tests {
 
     #[test]
     fn wrong_units_are_errors() {
-        let o = ReadOptions::default();
         let g = "t,mx,my,mz,ax,ay,az,x,y\n0,20,0,-40,0,0,1,0,0\n0.02,20,0,-40,0,0,1,0,0\n";
-        let e = parse_str(g, Path::new("g.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("median |a| = 1.000 m/s²"), "{e}");
+        parse_err(g, "g.csv", &["median |a| = 1.000 m/s²"]);
         let t =
             "t,mx,my,mz,ax,ay,az,x,y\n0,2e-5,0,-4e-5,0,0,9.8,0,0\n0.02,2e-5,0,-4e-5,0,0,9.8,0,0\n";
-        let e = parse_str(t, Path::new("t.csv"), &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("median |m| = 4.472e-5 µT"), "{e}");
+        parse_err(t, "t.csv", &["median |m| = 4.472e-5 µT"]);
     }
 
     #[test]
@@ -523,8 +510,10 @@ mod tests {
         let mut bytes = EXAMPLE.as_bytes().to_vec();
         bytes.insert(EXAMPLE.find("0.02").unwrap() + 1, 0xff);
         std::fs::write(&p, bytes).unwrap();
-        let e = read(&p, &ReadOptions::default()).unwrap_err().to_string();
-        assert!(e.contains("u.csv:4:") && e.contains("UTF-8 text"), "{e}");
+        err_containing(
+            read(&p, &ReadOptions::default()),
+            &["u.csv:4:", "UTF-8 text"],
+        );
     }
 
     proptest::proptest! {

@@ -701,6 +701,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<DataSet> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::err_containing;
     use approx::assert_relative_eq;
 
     const FIXTURE: &str = "#\tstartTime:1000000\n\
@@ -740,9 +741,28 @@ mod tests {
         PathBuf::from("/data/siteA/F2/path_data_files/abc.txt")
     }
 
+    /// Parses `text` as the file [`path`] with the default options.
+    fn parse(text: &str) -> Result<DataSet> {
+        parse_str(text, &path(), &ReadOptions::default())
+    }
+
+    /// Parses the fixture with every `from` replaced by `to`.
+    fn parse_replacing(from: &str, to: &str) -> DataSet {
+        parse(&fixture().replace(from, to)).unwrap()
+    }
+
+    /// The fixture without the rows for which `drop` holds.
+    fn fixture_without(drop: impl Fn(&str) -> bool) -> String {
+        fixture()
+            .lines()
+            .filter(|l| !drop(l))
+            .map(|l| format!("{l}\n"))
+            .collect()
+    }
+
     #[test]
     fn fixture_gives_one_trace_inside_the_waypoint_span() {
-        let ds = parse_str(&fixture(), &path(), &ReadOptions::default()).unwrap();
+        let ds = parse(&fixture()).unwrap();
         assert_eq!(ds.traces.len(), 1);
         let t = &ds.traces[0];
         assert_eq!(t.meta.dataset, "ilc20");
@@ -791,11 +811,10 @@ mod tests {
 
     #[test]
     fn rotation_vector_w_is_reconstructed_device_to_world() {
-        let s = fixture().replace(
+        let ds = parse_replacing(
             "TYPE_ROTATION_VECTOR\t0.0\t0.0\t0.0",
             "TYPE_ROTATION_VECTOR\t0.0\t0.0\t0.5",
         );
-        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
         let q = ds.traces[0].world_from_device.as_ref().unwrap()[3];
         // rotation about z by 2 asin(0.5) = 60 degrees
         assert_relative_eq!(q.angle(), std::f64::consts::FRAC_PI_3, epsilon = 1e-9);
@@ -809,11 +828,10 @@ mod tests {
 
     #[test]
     fn repeated_timestamps_are_dropped_and_counted() {
-        let s = fixture().replace(
+        let ds = parse_replacing(
             "1000030\tTYPE_MAGNETIC_FIELD",
             "1000030\tTYPE_MAGNETIC_FIELD\t1\t2\t3\t3\n1000030\tTYPE_MAGNETIC_FIELD",
         );
-        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
         assert_eq!(
             ds.report.repairs.get("non_increasing_timestamps_dropped"),
             Some(&1)
@@ -823,71 +841,51 @@ mod tests {
     #[test]
     fn bad_number_names_file_and_line() {
         let s = fixture().replacen("TYPE_MAGNETIC_FIELD\t0", "TYPE_MAGNETIC_FIELD\tx0", 1);
-        let err = parse_str(&s, &path(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let err = err_containing(parse(&s), &["column 3"]);
         assert!(
             err.starts_with("/data/siteA/F2/path_data_files/abc.txt:"),
             "{err}"
         );
-        assert!(err.contains("column 3"), "{err}");
     }
 
     #[test]
     fn short_row_and_missing_tab_are_errors_with_line() {
         let s = format!("{FIXTURE}1000100\tTYPE_GYROSCOPE\t0.1\n");
-        let err = parse_str(&s, &path(), &ReadOptions::default()).unwrap_err();
+        let err = parse(&s).unwrap_err();
         assert!(matches!(err, Error::Parse { line: 7, .. }), "{err}");
         let s = format!("{FIXTURE}garbage\n");
-        let err = parse_str(&s, &path(), &ReadOptions::default()).unwrap_err();
+        let err = parse(&s).unwrap_err();
         assert!(matches!(err, Error::Parse { line: 7, .. }), "{err}");
     }
 
     #[test]
     fn out_of_range_values_name_file_and_line() {
         let text = fixture().replacen("\t-30.0\t", "\t-3e9\t", 1);
-        let e = parse_str(&text, &path(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("abc.txt:") && e.contains("magnetometer value of at most 1e5"),
-            "{e}"
+        err_containing(
+            parse(&text),
+            &["abc.txt:", "magnetometer value of at most 1e5"],
         );
         let text = fixture().replacen("TYPE_ROTATION_VECTOR\t0.0", "TYPE_ROTATION_VECTOR\t7.5", 1);
-        let e = parse_str(&text, &path(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("rotation-vector component of at most 2"), "{e}");
+        err_containing(parse(&text), &["rotation-vector component of at most 2"]);
     }
 
     #[test]
     fn missing_magnetometer_is_a_data_error() {
-        let s: String = fixture()
-            .lines()
-            .filter(|l| !l.contains("TYPE_MAGNETIC_FIELD"))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        let err = parse_str(&s, &path(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("TYPE_MAGNETIC_FIELD"), "{err}");
+        let s = fixture_without(|l| l.contains("TYPE_MAGNETIC_FIELD"));
+        err_containing(parse(&s), &["TYPE_MAGNETIC_FIELD"]);
     }
 
     #[test]
     fn a_gap_splits_the_trace_into_segments() {
-        let s: String = fixture()
-            .lines()
-            .filter(|l| {
-                let t: i64 = l
-                    .split('\t')
-                    .next()
-                    .and_then(|x| x.parse().ok())
-                    .unwrap_or(0);
-                !(1_000_500..1_000_900).contains(&t) || l.contains("WAYPOINT")
-            })
-            .map(|l| format!("{l}\n"))
-            .collect();
-        let ds = parse_str(&s, &path(), &ReadOptions::default()).unwrap();
+        let s = fixture_without(|l| {
+            let t: i64 = l
+                .split('\t')
+                .next()
+                .and_then(|x| x.parse().ok())
+                .unwrap_or(0);
+            (1_000_500..1_000_900).contains(&t) && !l.contains("WAYPOINT")
+        });
+        let ds = parse(&s).unwrap();
         assert_eq!(ds.traces.len(), 2);
         assert_eq!(ds.traces[1].meta.trial, "abc-s2");
         assert_eq!(ds.report.repairs.get("segments_split"), Some(&1));
@@ -895,7 +893,7 @@ mod tests {
 
     #[test]
     fn crlf_files_parse_like_lf() {
-        let lf = parse_str(&fixture(), &path(), &ReadOptions::default()).unwrap();
+        let lf = parse(&fixture()).unwrap();
         let crlf = parse_str(
             &fixture().replace('\n', "\r\n"),
             &path(),

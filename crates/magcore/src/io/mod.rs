@@ -344,13 +344,14 @@ fn check_size(path: &Path, len: u64, limit: u64) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::err_containing;
 
     #[test]
     fn oversized_file_is_rejected_with_a_message() {
-        let e = check_size(Path::new("big.txt"), 11, 10)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("big.txt") && e.contains("split"), "{e}");
+        err_containing(
+            check_size(Path::new("big.txt"), 11, 10),
+            &["big.txt", "split"],
+        );
         assert!(check_size(Path::new("ok.txt"), 10, 10).is_ok());
     }
 
@@ -359,14 +360,11 @@ mod tests {
         assert_eq!("auto".parse::<Format>().unwrap(), Format::Auto);
         assert_eq!("MagPIE".parse::<Format>().unwrap(), Format::Magpie);
         assert_eq!("ilc".parse::<Format>().unwrap(), Format::Ilc);
+        assert_eq!("ilc20".parse::<Format>().unwrap(), Format::Ilc);
         assert_eq!("csv".parse::<Format>().unwrap(), Format::Csv);
-        assert!(
-            "hdf5"
-                .parse::<Format>()
-                .unwrap_err()
-                .to_string()
-                .contains("auto, magpie, ilc or csv")
-        );
+        assert_eq!(Format::Ilc.to_string(), "ilc");
+        let hdf5 = "hdf5".parse::<Format>();
+        err_containing(hdf5, &["`hdf5` is not one of: auto, magpie, ilc, csv"]);
     }
 
     #[test]
@@ -392,23 +390,16 @@ mod tests {
             (Format::Ilc, 100.0, DEFAULT_MAX_GAP_S)
         );
         assert_eq!(o.magpie, MagpieOptions::default());
-        let e = serde_json::from_str::<ReadOptions>(r#"{"rate":100.0}"#)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("unknown field"), "{e}");
+        let typo = serde_json::from_str::<ReadOptions>(r#"{"rate":100.0}"#);
+        err_containing(typo, &["unknown field"]);
     }
 
     #[test]
     fn unknown_directory_names_the_formats_tried() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("notes.md"), "hello").unwrap();
-        let err = read(dir.path(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("magpie") && err.contains("ilc") && err.contains("csv"),
-            "{err}"
-        );
+        let read_dir = read(dir.path(), &ReadOptions::default());
+        err_containing(read_dir, &["magpie", "ilc", "csv"]);
     }
 
     #[test]
@@ -416,19 +407,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.txt");
         std::fs::write(&p, "1 2 3\n").unwrap();
-        let err = read(&p, &ReadOptions::default()).unwrap_err().to_string();
-        assert!(
-            err.contains("magpie") && err.contains("ilc") && err.contains("csv"),
-            "{err}"
-        );
+        err_containing(read(&p, &ReadOptions::default()), &["magpie", "ilc", "csv"]);
     }
 
     #[test]
     fn missing_path_is_an_io_error_naming_it() {
-        let err = read(Path::new("/nonexistent/zzz"), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("/nonexistent/zzz"), "{err}");
+        let missing = read(Path::new("/nonexistent/zzz"), &ReadOptions::default());
+        err_containing(missing, &["/nonexistent/zzz"]);
     }
 
     #[test]

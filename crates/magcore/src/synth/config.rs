@@ -115,16 +115,12 @@ impl SynthConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::err_containing;
 
     #[test]
     fn unknown_key_is_named_in_the_error() {
-        let e = SynthConfig::from_toml_str("walks = 2\n[walk]\nspeed_mean = 1.0\n", "c.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("speed_mean") && e.contains("c.toml") && e.contains("line 3"),
-            "{e}"
-        );
+        let typo = SynthConfig::from_toml_str("walks = 2\n[walk]\nspeed_mean = 1.0\n", "c.toml");
+        err_containing(typo, &["speed_mean", "c.toml", "line 3"]);
     }
 
     #[test]
@@ -136,9 +132,7 @@ mod tests {
 
     #[test]
     fn invalid_value_is_rejected_with_its_key() {
-        let e = SynthConfig::from_toml_str("walk_duration_s = [90.0, 60.0]\n", "x")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("walk_duration_s"), "{e}");
+        let reversed = SynthConfig::from_toml_str("walk_duration_s = [90.0, 60.0]\n", "x");
+        err_containing(reversed, &["walk_duration_s"]);
     }
 }

@@ -1,5 +1,6 @@
 //! Tests of the MagPIE reader, on a fixture trial built in memory.
 use super::*;
+use crate::testing::err_containing;
 use approx::assert_relative_eq;
 
 /// Fixture trial: 10 s of walking at 1 m/s along x, mag 100 Hz, accel/gyro 100 Hz offset
@@ -27,6 +28,13 @@ impl Default for Fx {
 }
 
 impl Fx {
+    /// The default fixture changed by `edit`.
+    fn with(edit: impl FnOnce(&mut Fx)) -> Fx {
+        let mut fx = Fx::default();
+        edit(&mut fx);
+        fx
+    }
+
     fn t(&self, t: f64) -> String {
         format!("{:.6}", (self.t0 + t) * self.t_scale)
     }
@@ -62,10 +70,13 @@ impl Fx {
     }
 
     fn parse(&self) -> Result<DataSet> {
-        self.parse_texts(self.texts())
+        self.parse_edited(|_| {})
     }
 
-    fn parse_texts(&self, t: [String; 4]) -> Result<DataSet> {
+    /// Parses the fixture's texts (accel, gyro, mag, gt) after `edit` changed them.
+    fn parse_edited(&self, edit: impl FnOnce(&mut [String; 4])) -> Result<DataSet> {
+        let mut t = self.texts();
+        edit(&mut t);
         parse_trial_str(
             Path::new("/d/Loomis/Handheld/with live loads"),
             3,
@@ -93,6 +104,13 @@ fn check_reference(ds: &DataSet) {
     assert_eq!(tr.meta.platform, "handheld");
     assert_eq!(tr.meta.live_loads, Some(true));
     assert_eq!(tr.meta.trial, "3");
+}
+
+/// The data of a parse, checked to read as the reference trial.
+fn reference(parsed: Result<DataSet>) -> DataSet {
+    let ds = parsed.unwrap();
+    check_reference(&ds);
+    ds
 }
 
 #[test]
@@ -124,43 +142,19 @@ fn space_separated_reference_trial_reads() {
 
 #[test]
 fn tab_separated_trial_reads() {
-    check_reference(
-        &Fx {
-            sep: "\t",
-            ..Default::default()
-        }
-        .parse()
-        .unwrap(),
-    );
+    reference(Fx::with(|f| f.sep = "\t").parse());
 }
 
 #[test]
 fn comma_and_semicolon_separated_trials_read() {
-    check_reference(
-        &Fx {
-            sep: ",",
-            ..Default::default()
-        }
-        .parse()
-        .unwrap(),
-    );
-    check_reference(
-        &Fx {
-            sep: " ; ",
-            ..Default::default()
-        }
-        .parse()
-        .unwrap(),
-    );
+    reference(Fx::with(|f| f.sep = ",").parse());
+    reference(Fx::with(|f| f.sep = " ; ").parse());
 }
 
 #[test]
 fn header_lines_are_skipped_with_a_warning() {
-    let fx = Fx::default();
-    let mut t = fx.texts();
-    t[2] = format!("% recorded 2017\ntime mx my mz\n{}", t[2]);
-    let ds = fx.parse_texts(t).unwrap();
-    check_reference(&ds);
+    let header = |t: &mut [String; 4]| t[2] = format!("% recorded 2017\ntime mx my mz\n{}", t[2]);
+    let ds = reference(Fx::default().parse_edited(header));
     assert_eq!(ds.report.repairs.get("header_lines_skipped"), Some(&1));
     assert!(
         ds.report
@@ -172,31 +166,25 @@ fn header_lines_are_skipped_with_a_warning() {
 
 #[test]
 fn crlf_line_endings_read() {
-    let fx = Fx::default();
-    let t = fx.texts().map(|s| s.replace('\n', "\r\n"));
-    check_reference(&fx.parse_texts(t).unwrap());
+    let crlf = |t: &mut [String; 4]| t.iter_mut().for_each(|s| *s = s.replace('\n', "\r\n"));
+    reference(Fx::default().parse_edited(crlf));
 }
 
 #[test]
 fn trailing_blank_and_duplicated_last_row_are_dropped() {
-    let fx = Fx::default();
-    let mut t = fx.texts();
-    for s in &mut t {
-        let last = s.lines().last().unwrap().to_string();
-        s.push_str(&format!("{last}\n\n\n"));
-    }
-    let ds = fx.parse_texts(t).unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::default().parse_edited(|t| {
+        for s in t {
+            let last = s.lines().last().unwrap().to_string();
+            s.push_str(&format!("{last}\n\n\n"));
+        }
+    }));
     assert_eq!(ds.report.repairs.get("duplicate_rows_dropped"), Some(&4));
 }
 
 #[test]
 fn non_increasing_timestamps_are_dropped_and_counted() {
     let fx = Fx::default();
-    let mut t = fx.texts();
-    t[0].push_str(&format!("{} 0.3 9.6 1.7\n", fx.t(5.0)));
-    let ds = fx.parse_texts(t).unwrap();
-    check_reference(&ds);
+    let ds = reference(fx.parse_edited(|t| t[0].push_str(&format!("{} 0.3 9.6 1.7\n", fx.t(5.0)))));
     assert_eq!(
         ds.report.repairs.get("non_increasing_timestamps_dropped"),
         Some(&1)
@@ -205,70 +193,34 @@ fn non_increasing_timestamps_are_dropped_and_counted() {
 
 #[test]
 fn millisecond_timestamps_are_detected() {
-    let ds = Fx {
-        t_scale: 1000.0,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::with(|f| f.t_scale = 1000.0).parse());
     assert!(ds.traces[0].meta.units.starts_with("time=ms"));
 }
 
 #[test]
 fn relative_timestamps_from_zero_read() {
-    let ds = Fx {
-        t0: 0.0,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::with(|f| f.t0 = 0.0).parse());
     assert!(ds.traces[0].meta.t0_unix_s.is_none());
 }
 
 #[test]
 fn gauss_and_tesla_magnetometers_are_converted_to_ut() {
-    let g = Fx {
-        mag_scale: 100.0,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&g);
+    let g = reference(Fx::with(|f| f.mag_scale = 100.0).parse());
     assert!(g.traces[0].meta.units.contains("mag=G"));
-    let t = Fx {
-        mag_scale: 1e6,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&t);
+    let t = reference(Fx::with(|f| f.mag_scale = 1e6).parse());
     assert!(t.traces[0].meta.units.contains("mag=T "));
 }
 
 #[test]
 fn centimetre_positions_are_converted() {
-    let ds = Fx {
-        pos_scale: 100.0,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::with(|f| f.pos_scale = 100.0).parse());
     assert!(ds.traces[0].meta.units.ends_with("pos=cm"));
     assert_eq!(ds.report.repairs.get("positions_cm_converted"), Some(&1));
 }
 
 #[test]
 fn four_column_ground_truth_is_accepted() {
-    let ds = Fx {
-        gt4: true,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::with(|f| f.gt4 = true).parse());
     assert!(
         ds.report
             .warnings
@@ -279,20 +231,17 @@ fn four_column_ground_truth_is_accepted() {
 
 #[test]
 fn extra_columns_are_ignored_with_a_warning() {
-    let fx = Fx::default();
-    let mut t = fx.texts();
-    t[1] = t[1].replace('\n', " 7 8\n");
-    let ds = fx.parse_texts(t).unwrap();
-    check_reference(&ds);
+    let ds = reference(Fx::default().parse_edited(|t| t[1] = t[1].replace('\n', " 7 8\n")));
     assert_eq!(ds.report.repairs.get("extra_column_rows"), Some(&1000));
 }
 
 #[test]
 fn too_few_columns_name_file_and_line() {
     let fx = Fx::default();
-    let mut t = fx.texts();
-    t[3] = t[3].replacen(" 0.7080\n", "\n", 1); // 7 columns: neither 8 nor 4
-    let err = fx.parse_texts(t).unwrap_err();
+    // 7 columns: neither 8 nor 4
+    let err = fx
+        .parse_edited(|t| t[3] = t[3].replacen(" 0.7080\n", "\n", 1))
+        .unwrap_err();
     match &err {
         Error::Parse { path, line, .. } => {
             assert!(path.ends_with("Output_gt3.txt"));
@@ -300,71 +249,51 @@ fn too_few_columns_name_file_and_line() {
         }
         e => panic!("{e}"),
     }
-    let mut t = fx.texts();
-    let second = t[0].lines().nth(1).unwrap().to_string();
-    t[0] = t[0].replacen(&second, second.rsplit_once(' ').unwrap().0, 1);
-    let err = fx.parse_texts(t).unwrap_err().to_string();
-    assert!(
-        err.contains("Output_accel3.txt:2:") && err.contains("4 columns"),
-        "{err}"
-    );
+    let short_second_row = |t: &mut [String; 4]| {
+        let second = t[0].lines().nth(1).unwrap().to_string();
+        t[0] = t[0].replacen(&second, second.rsplit_once(' ').unwrap().0, 1);
+    };
+    let short = fx.parse_edited(short_second_row);
+    err_containing(short, &["Output_accel3.txt:2:", "4 columns"]);
 }
 
 #[test]
 fn text_after_data_is_an_error_with_its_line() {
-    let fx = Fx::default();
-    let mut t = fx.texts();
-    t[2].push_str("end of file\n");
-    let err = fx.parse_texts(t).unwrap_err().to_string();
-    assert!(err.contains("Output_mag3.txt:1001:"), "{err}");
+    let trailing = Fx::default().parse_edited(|t| t[2].push_str("end of file\n"));
+    err_containing(trailing, &["Output_mag3.txt:1001:"]);
 }
 
 #[test]
 fn an_impossible_magnetometer_scale_is_an_error() {
-    let err = Fx {
-        mag_scale: 10.0,
-        ..Default::default()
-    }
-    .parse()
-    .unwrap_err()
-    .to_string();
-    assert!(err.contains("median |m|"), "{err}");
+    err_containing(Fx::with(|f| f.mag_scale = 10.0).parse(), &["median |m|"]);
 }
 
 #[test]
 fn absurd_values_name_file_and_line() {
     let fx = Fx::default();
-    let mut t = fx.texts();
-    t[2] = format!("1496345678.0 21.4 -3.39e9 -28.7\n{}", t[2]);
-    let err = fx.parse_texts(t).unwrap_err().to_string();
-    assert!(
-        err.contains("Output_mag3.txt:1:") && err.contains("mag value of at most 1e8"),
-        "{err}"
-    );
-    let mut t = fx.texts();
-    t[0] = format!("1e300 0.3 9.6 1.7\n{}", t[0]);
-    let err = fx.parse_texts(t).unwrap_err().to_string();
-    assert!(
-        err.contains("Output_accel3.txt:1:") && err.contains("timestamp of at most 1e19"),
-        "{err}"
-    );
+    let mag = fx.parse_edited(|t| t[2] = format!("1496345678.0 21.4 -3.39e9 -28.7\n{}", t[2]));
+    err_containing(mag, &["Output_mag3.txt:1:", "mag value of at most 1e8"]);
+    let time = fx.parse_edited(|t| t[0] = format!("1e300 0.3 9.6 1.7\n{}", t[0]));
+    err_containing(time, &["Output_accel3.txt:1:", "timestamp of at most 1e19"]);
 }
 
 #[test]
 fn a_gap_splits_the_trial_into_segments() {
     let fx = Fx::default();
-    let mut t = fx.texts();
     // remove magnetometer rows between 4 s and 5 s
-    t[2] = t[2]
-        .lines()
-        .filter(|l| {
-            let v: f64 = l.split(' ').next().unwrap().parse().unwrap();
-            let r = v - fx.t0;
-            !(4.0..5.0).contains(&r)
+    let ds = fx
+        .parse_edited(|t| {
+            t[2] = t[2]
+                .lines()
+                .filter(|l| {
+                    let v: f64 = l.split(' ').next().unwrap().parse().unwrap();
+                    let r = v - fx.t0;
+                    !(4.0..5.0).contains(&r)
+                })
+                .map(|l| format!("{l}\n"))
+                .collect()
         })
-        .map(|l| format!("{l}\n"))
-        .collect();
-    let ds = fx.parse_texts(t).unwrap();
+        .unwrap();
     assert_eq!(ds.traces.len(), 2);
     assert_eq!(ds.traces[0].meta.trial, "3-s1");
     assert_eq!(ds.traces[1].meta.trial, "3-s2");
@@ -482,11 +411,8 @@ fn folder_walk_groups_trials_and_applies_exclusions() {
 fn a_folder_without_complete_trials_is_an_error() {
     let root = tempfile::tempdir().unwrap();
     write_trial(root.path(), 1, &Fx::default(), Some("gt"));
-    let err = read(root.path(), &ReadOptions::default())
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("no complete MagPIE trial"), "{err}");
-    assert!(err.contains("trial 1 lacks Output_{gt}1.txt"), "{err}");
+    let missing = ["no complete MagPIE trial", "trial 1 lacks Output_{gt}1.txt"];
+    err_containing(read(root.path(), &ReadOptions::default()), &missing);
 }
 
 proptest::proptest! {
