@@ -122,29 +122,30 @@ impl<'a> Reader<'a> {
         self.pos = end;
         Ok(s)
     }
-    fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
-        let b = self.take(
-            n.checked_mul(8)
-                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
-        )?;
-        Ok(b.chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+    /// `n * k`, or an error when that overflows.
+    fn times(&self, n: usize, k: usize) -> Result<usize> {
+        n.checked_mul(k)
+            .ok_or_else(|| Error::data(self.path, "cache length overflow"))
+    }
+    /// `n` little-endian numbers of `W` bytes each.
+    fn numbers<const W: usize, T>(
+        &mut self,
+        n: usize,
+        from_le: fn([u8; W]) -> T,
+    ) -> Result<Vec<T>> {
+        let b = self.take(self.times(n, W)?)?;
+        Ok(b.chunks_exact(W)
+            .map(|c| from_le(c.try_into().expect("chunks_exact gives W bytes")))
             .collect())
+    }
+    fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
+        self.numbers(n, f64::from_le_bytes)
     }
     fn f32s(&mut self, n: usize) -> Result<Vec<f32>> {
-        let b = self.take(
-            n.checked_mul(4)
-                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
-        )?;
-        Ok(b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect())
+        self.numbers(n, f32::from_le_bytes)
     }
     fn v3(&mut self, n: usize) -> Result<Vec<Vector3<f64>>> {
-        let v = self.f32s(
-            n.checked_mul(3)
-                .ok_or_else(|| Error::data(self.path, "cache length overflow"))?,
-        )?;
+        let v = self.f32s(self.times(n, 3)?)?;
         Ok(v.chunks_exact(3)
             .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64))
             .collect())

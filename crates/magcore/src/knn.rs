@@ -285,21 +285,16 @@ mod tests {
         set
     }
 
+    /// The windows of `len` samples every `stride` of walk `trace`.
+    fn windows(set: &SequenceSet, trace: usize, len: usize, stride: usize) -> Vec<WindowRef> {
+        set.windows(WindowConfig { len, stride }, Some(&[trace]))
+    }
+
     #[test]
     fn knn_recovers_positions_when_features_are_unique() {
         let set = walks();
-        let cfg = WindowConfig {
-            len: 100,
-            stride: 1,
-        };
-        let train = set.windows(cfg, Some(&[0]));
-        let test = set.windows(
-            WindowConfig {
-                len: 100,
-                stride: 7,
-            },
-            Some(&[1]),
-        );
+        let train = windows(&set, 0, 100, 1);
+        let test = windows(&set, 1, 100, 7);
         let knn = KnnFingerprint::fit(&set, &train, 100, 2, 10).unwrap();
         assert_eq!(knn.dim(), 20);
         let pred = knn.predict(&set, &test).unwrap();
@@ -321,13 +316,7 @@ mod tests {
     #[test]
     fn k_larger_than_training_set_is_capped() {
         let set = walks();
-        let train = set.windows(
-            WindowConfig {
-                len: 100,
-                stride: 500,
-            },
-            Some(&[0]),
-        );
+        let train = windows(&set, 0, 100, 500);
         let knn = KnnFingerprint::fit(&set, &train, 100, 50, 10).unwrap();
         let pred = knn.predict(&set, &train[..1]).unwrap();
         let t = set.targets(&train);
@@ -364,20 +353,8 @@ mod tests {
     #[ignore]
     fn knn_throughput() {
         let set = walks();
-        let train = set.windows(
-            WindowConfig {
-                len: 200,
-                stride: 1,
-            },
-            Some(&[0]),
-        );
-        let test = set.windows(
-            WindowConfig {
-                len: 200,
-                stride: 1,
-            },
-            Some(&[1]),
-        );
+        let train = windows(&set, 0, 200, 1);
+        let test = windows(&set, 1, 200, 1);
         let knn = KnnFingerprint::fit(&set, &train, 200, 5, 10).unwrap();
         let t0 = std::time::Instant::now();
         let _ = knn.predict(&set, &test).unwrap();

@@ -80,18 +80,14 @@ impl ErrorStats {
         let n = e.len() as f64;
         let mae_m = e.iter().sum::<f64>() / n;
         let rmse_m = (e.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
-        let mae_x_m = pred
-            .iter()
-            .zip(truth)
-            .map(|(p, t)| (p[0] - t[0]).abs())
-            .sum::<f64>()
-            / n;
-        let mae_y_m = pred
-            .iter()
-            .zip(truth)
-            .map(|(p, t)| (p[1] - t[1]).abs())
-            .sum::<f64>()
-            / n;
+        let mae_axis = |k: usize| {
+            pred.iter()
+                .zip(truth)
+                .map(|(p, t)| (p[k] - t[k]).abs())
+                .sum::<f64>()
+                / n
+        };
+        let (mae_x_m, mae_y_m) = (mae_axis(0), mae_axis(1));
         e.sort_unstable_by(f64::total_cmp);
         Ok(ErrorStats {
             n: e.len(),

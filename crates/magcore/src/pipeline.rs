@@ -399,6 +399,11 @@ mod tests {
             .fold(0.0, f32::max)
     }
 
+    /// The features of `p` under the rotation `spec` (e.g. `fixed:all:40`) drawn with `seed`.
+    fn rotated(pipe: &Pipeline, p: &Prepared, spec: &str, seed: u64) -> FeatureMatrix {
+        pipe.features(p, &spec.parse().unwrap(), seed).unwrap()
+    }
+
     #[test]
     fn pipeline_config_rejects_unknown_fields_and_defaults_missing_ones() {
         let p: Pipeline = toml::from_str("features = \"raw\"").unwrap();
@@ -414,12 +419,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(p.gravity, GravityConfig::Madgwick { beta: 0.05 });
-        assert!(
-            toml::from_str::<Pipeline>("feature = \"raw\"")
-                .unwrap_err()
-                .to_string()
-                .contains("unknown field")
-        );
+        let typo = toml::from_str::<Pipeline>("feature = \"raw\"");
+        crate::testing::err_containing(typo, &["unknown field"]);
     }
 
     #[test]
@@ -449,14 +450,12 @@ mod tests {
             ..Pipeline::default()
         };
         let p = pipe.prepare(&t).unwrap();
-        let a = pipe.features(&p, &RotationSpec::None, 0).unwrap();
-        let b = pipe
-            .features(&p, &"fixed:all:40".parse().unwrap(), 0)
-            .unwrap();
+        let a = rotated(&pipe, &p, "none", 0);
+        let b = rotated(&pipe, &p, "fixed:all:40", 0);
         // A fixed rotation commutes with the linear low-pass: invariant up to rounding.
         assert!(max_rel(&a, &b) < 1e-4, "{}", max_rel(&a, &b));
         // A time-varying one does not (the filter sees the turning): Mg differs, Mn doesn't.
-        let c = pipe.features(&p, &"random:30".parse().unwrap(), 3).unwrap();
+        let c = rotated(&pipe, &p, "random:30", 3);
         assert!(
             a.channel(0)
                 .iter()
@@ -480,10 +479,8 @@ mod tests {
             ..Pipeline::default()
         };
         let p = pipe.prepare(&t).unwrap();
-        let a = pipe.features(&p, &RotationSpec::None, 0).unwrap();
-        let b = pipe
-            .features(&p, &"random:20".parse().unwrap(), 11)
-            .unwrap();
+        let a = rotated(&pipe, &p, "none", 0);
+        let b = rotated(&pipe, &p, "random:20", 11);
         let rms = (a
             .channel(1)
             .iter()
@@ -496,9 +493,7 @@ mod tests {
         // (measured 0.25 µT; 3.4 µT when the gyro is rotated without the rotation's rate).
         assert!(rms < 1.0, "Mg rms change {rms} µT");
         // A fixed rotation leaves Madgwick's up-vector equivariant: invariant features.
-        let c = pipe
-            .features(&p, &"fixed:all:70".parse().unwrap(), 0)
-            .unwrap();
+        let c = rotated(&pipe, &p, "fixed:all:70", 0);
         assert!(max_rel(&a, &c) < 1e-4, "{}", max_rel(&a, &c));
     }
 

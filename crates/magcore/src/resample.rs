@@ -239,32 +239,22 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    fn span(start_s: f64, end_s: f64) -> Segment {
+        Segment { start_s, end_s }
+    }
+
     #[test]
     fn segments_cover_the_overlap_only() {
         let a = [0.0, 0.1, 0.2, 0.3, 0.4];
         let b = [0.15, 0.25, 0.35, 0.45];
-        let s = segments(&[&a, &b], 0.2);
-        assert_eq!(
-            s,
-            vec![Segment {
-                start_s: 0.15,
-                end_s: 0.4
-            }]
-        );
+        assert_eq!(segments(&[&a, &b], 0.2), vec![span(0.15, 0.4)]);
     }
 
     #[test]
     fn segments_split_at_gaps_in_any_stream() {
         let a: Vec<f64> = (0..=100).map(|k| k as f64 * 0.02).collect();
         let b = [0.0, 0.5, 0.6, 2.0];
-        let s = segments(&[&a, &b], 0.2);
-        assert_eq!(
-            s,
-            vec![Segment {
-                start_s: 0.5,
-                end_s: 0.6
-            }]
-        );
+        assert_eq!(segments(&[&a, &b], 0.2), vec![span(0.5, 0.6)]);
     }
 
     #[test]
@@ -277,13 +267,7 @@ mod tests {
 
     #[test]
     fn grid_stays_inside_the_segment() {
-        let g = grid(
-            Segment {
-                start_s: 0.013,
-                end_s: 1.0,
-            },
-            50.0,
-        );
+        let g = grid(span(0.013, 1.0), 50.0);
         assert_eq!(g.len(), 50);
         assert!(g.iter().all(|&t| (0.013..=1.0).contains(&t)));
         assert_relative_eq!(g[1] - g[0], 0.02, epsilon = 1e-12);

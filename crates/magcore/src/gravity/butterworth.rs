@@ -151,6 +151,18 @@ fn normalize_all(v: &mut [Vector3<f64>]) -> Result<()> {
     Ok(())
 }
 
+/// The causal pass of `c` over `acc` (state initialised at the steady state of the mean of
+/// the first `init_len` samples), not normalised.
+fn forward(c: &Biquad, acc_ms2: &[Vector3<f64>], init_len: usize) -> Vec<Vector3<f64>> {
+    let mut out = Vec::with_capacity(acc_ms2.len());
+    if acc_ms2.is_empty() {
+        return out;
+    }
+    let mut s = State::steady(c, mean(&acc_ms2[..init_len]));
+    out.extend(acc_ms2.iter().map(|&x| s.step(c, x)));
+    out
+}
+
 /// Low-passes `acc` causally (state initialised at the steady state of the mean of the
 /// first filter time constant of samples) and returns unit up-vectors.
 pub fn up_causal(
@@ -159,15 +171,7 @@ pub fn up_causal(
     rate_hz: f64,
 ) -> Result<Vec<Vector3<f64>>> {
     let c = Biquad::lowpass(cutoff_hz, rate_hz)?;
-    let mut out = Vec::with_capacity(acc_ms2.len());
-    if acc_ms2.is_empty() {
-        return Ok(out);
-    }
-    let mut s = State::steady(
-        &c,
-        mean(&acc_ms2[..init_len(cutoff_hz, rate_hz, acc_ms2.len())]),
-    );
-    out.extend(acc_ms2.iter().map(|&x| s.step(&c, x)));
+    let mut out = forward(&c, acc_ms2, init_len(cutoff_hz, rate_hz, acc_ms2.len()));
     normalize_all(&mut out)?;
     Ok(out)
 }
@@ -182,13 +186,11 @@ pub fn up_zero_phase(
 ) -> Result<Vec<Vector3<f64>>> {
     let c = Biquad::lowpass(cutoff_hz, rate_hz)?;
     let n = acc_ms2.len();
-    let mut out = Vec::with_capacity(n);
+    let m = init_len(cutoff_hz, rate_hz, n);
+    let mut out = forward(&c, acc_ms2, m);
     if n == 0 {
         return Ok(out);
     }
-    let m = init_len(cutoff_hz, rate_hz, n);
-    let mut s = State::steady(&c, mean(&acc_ms2[..m]));
-    out.extend(acc_ms2.iter().map(|&x| s.step(&c, x)));
     let mut s = State::steady(&c, mean(&out[n - m..]));
     for y in out.iter_mut().rev() {
         *y = s.step(&c, *y);

@@ -2,6 +2,7 @@
 //! step, accelerometer from the median norm, gyroscope from the 99th percentile norm,
 //! magnetometer from the median norm, positions in cm from the median speed. Every factor
 //! multiplies the file's values into s, m/s², rad/s, µT or m; [`UnitOverrides`] fixes any.
+use std::ops::RangeInclusive;
 use std::path::Path;
 
 use super::parse::RawStream;
@@ -106,38 +107,65 @@ fn norms(s: &RawStream) -> Vec<f64> {
     (0..s.len()).map(|i| s.vec3(i).norm()).collect()
 }
 
-/// Time factor to seconds from the median step (doc §4).
-fn time_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'static str)> {
+/// A unit a stream may be in: the range of its statistic that the unit explains, its factor
+/// to the reader's unit, its name.
+type Unit = (RangeInclusive<f64>, f64, &'static str);
+
+/// `(fixed, "fixed")` when the unit is given, else the first of `units` whose range holds
+/// `statistic()`; otherwise the statistic, for the error.
+fn detect(
+    fixed: Option<f64>,
+    statistic: impl FnOnce() -> f64,
+    units: &[Unit],
+) -> std::result::Result<(f64, &'static str), f64> {
     if let Some(f) = fixed {
         return Ok((f, "fixed"));
     }
-    let dt = median_step(&s.t).unwrap_or(0.0);
-    match dt {
-        d if (1e-3..=0.5).contains(&d) => Ok((1.0, "s")),
-        d if (1.0..=500.0).contains(&d) => Ok((1e-3, "ms")),
-        d if (1e3..=5e5).contains(&d) => Ok((1e-6, "us")),
-        d if (1e6..=5e8).contains(&d) => Ok((1e-9, "ns")),
-        d => Err(Error::data(
+    let v = statistic();
+    units
+        .iter()
+        .find(|(range, _, _)| range.contains(&v))
+        .map(|&(_, factor, name)| (factor, name))
+        .ok_or(v)
+}
+
+/// Time units by median step (doc §4).
+const TIME_UNITS: [Unit; 4] = [
+    (1e-3..=0.5, 1.0, "s"),
+    (1.0..=500.0, 1e-3, "ms"),
+    (1e3..=5e5, 1e-6, "us"),
+    (1e6..=5e8, 1e-9, "ns"),
+];
+/// Accelerometer units by median |a|.
+const ACCEL_UNITS: [Unit; 2] = [(8.5..=11.0, 1.0, "m/s2"), (0.85..=1.15, 9.80665, "g")];
+/// Magnetometer units by median |m|.
+const MAG_UNITS: [Unit; 5] = [
+    (15.0..=150.0, 1.0, "uT"),
+    (0.15..=1.5, 100.0, "G"),
+    (150.0..=1500.0, 0.1, "mG"),
+    (1.5e-5..=1.5e-4, 1e6, "T"),
+    (1.5e4..=1.5e5, 1e-3, "nT"),
+];
+
+/// Time factor to seconds from the median step (doc §4).
+fn time_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'static str)> {
+    detect(fixed, || median_step(&s.t).unwrap_or(0.0), &TIME_UNITS).map_err(|d| {
+        Error::data(
             path,
             format!(
                 "median time step {d} fits no unit (s 1e-3..0.5, ms 1..500, us 1e3..5e5, ns 1e6..5e8); set the time unit explicitly"
             ),
-        )),
-    }
+        )
+    })
 }
 
 fn accel_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'static str)> {
-    if let Some(f) = fixed {
-        return Ok((f, "fixed"));
-    }
-    match median_or_zero(&norms(s)) {
-        m if (8.5..=11.0).contains(&m) => Ok((1.0, "m/s2")),
-        m if (0.85..=1.15).contains(&m) => Ok((9.80665, "g")),
-        m => Err(Error::data(
+    detect(fixed, || median_or_zero(&norms(s)), &ACCEL_UNITS).map_err(|m| {
+        Error::data(
             path,
             format!("median |a| = {m} is neither m/s2 (8.5..11) nor g (0.85..1.15)"),
-        )),
-    }
+        )
+    })
 }
 
 fn gyro_unit(s: &RawStream, fixed: Option<f64>) -> (f64, &'static str) {
@@ -152,18 +180,10 @@ fn gyro_unit(s: &RawStream, fixed: Option<f64>) -> (f64, &'static str) {
 }
 
 fn mag_unit(path: &Path, s: &RawStream, fixed: Option<f64>) -> Result<(f64, &'static str)> {
-    if let Some(f) = fixed {
-        return Ok((f, "fixed"));
-    }
-    match median_or_zero(&norms(s)) {
-        m if (15.0..=150.0).contains(&m) => Ok((1.0, "uT")),
-        m if (0.15..=1.5).contains(&m) => Ok((100.0, "G")),
-        m if (150.0..=1500.0).contains(&m) => Ok((0.1, "mG")),
-        m if (1.5e-5..=1.5e-4).contains(&m) => Ok((1e6, "T")),
-        m if (1.5e4..=1.5e5).contains(&m) => Ok((1e-3, "nT")),
-        m => Err(Error::data(
+    detect(fixed, || median_or_zero(&norms(s)), &MAG_UNITS).map_err(|m| {
+        Error::data(
             path,
             format!("median |m| = {m} fits no unit (uT, G, mG, T, nT)"),
-        )),
-    }
+        )
+    })
 }
