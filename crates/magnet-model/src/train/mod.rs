@@ -110,6 +110,16 @@ mod tests {
         out
     }
 
+    /// The models saved in `a` and `b`, after asserting that their weights are equal.
+    fn same_weights(a: &Path, b: &Path) -> (Localizer, Localizer) {
+        let (la, lb) = (Localizer::load(a).unwrap(), Localizer::load(b).unwrap());
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
+        (la, lb)
+    }
+
     fn tiny() -> TrainConfig {
         let mut cfg = tiny_config();
         cfg.max_train_windows = Some(64);
@@ -122,14 +132,7 @@ mod tests {
         let no = AtomicBool::new(false);
         run(&tiny(), a.path(), &no);
         run(&tiny(), b.path(), &no);
-        let (la, lb) = (
-            Localizer::load(a.path()).unwrap(),
-            Localizer::load(b.path()).unwrap(),
-        );
-        assert!(
-            params_of(la.network()) == params_of(lb.network()),
-            "weights differ"
-        );
+        let (la, lb) = same_weights(a.path(), b.path());
         let set = toy_set(3, 40, 9);
         let refs = set.windows(la.window(), None);
         assert_eq!(
@@ -161,14 +164,7 @@ mod tests {
         cfg.resume = true;
         let resumed = run(&cfg, b.path(), &AtomicBool::new(false));
         assert!(!resumed.interrupted && resumed.epochs_done == 2);
-        let (la, lb) = (
-            Localizer::load(a.path()).unwrap(),
-            Localizer::load(b.path()).unwrap(),
-        );
-        assert!(
-            params_of(la.network()) == params_of(lb.network()),
-            "weights differ"
-        );
+        same_weights(a.path(), b.path());
         let lines = |d: &Path| {
             std::fs::read_to_string(d.join("metrics.jsonl"))
                 .unwrap()
