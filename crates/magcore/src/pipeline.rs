@@ -376,12 +376,11 @@ mod tests {
                     .push(t.t_s[i], m.into(), a.into(), None, &mut out)
                     .unwrap()
                 {
-                    for c in 0..set.channels() {
+                    for (c, &got) in out.iter().enumerate().take(set.channels()) {
                         let want = f.channel(c)[k];
                         assert!(
-                            (out[c] - want).abs() <= 1e-6 * want.abs().max(1.0),
-                            "{set} d={d} sample {k} channel {c}: stream {} offline {want}",
-                            out[c]
+                            (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                            "{set} d={d} sample {k} channel {c}: stream {got} offline {want}"
                         );
                     }
                     k += 1;
