@@ -89,20 +89,31 @@ mod tests {
     use crate::testutil::{params_of, tiny_config, toy_set};
     use crate::{Localizer, artifact};
 
-    fn run(cfg: &TrainConfig, dir: &Path, stop: &AtomicBool) -> TrainOutcome {
+    /// [`fit`] of `cfg` on the toy training (12 traces) and validation (4) sets into `dir`.
+    fn fit_toy(
+        cfg: &TrainConfig,
+        dir: &Path,
+        on_epoch: &mut dyn FnMut(&EpochReport),
+        stop: &AtomicBool,
+    ) -> Result<TrainOutcome> {
         let p = cfg.check().unwrap();
-        let mut reports = Vec::new();
-        let out = fit(
+        let (train, val) = (toy_set(12, 40, 1), toy_set(4, 40, 2));
+        fit(
             &p,
             &Pipeline::default(),
-            toy_set(12, 40, 1),
-            toy_set(4, 40, 2),
+            train,
+            val,
             None,
             dir,
-            &mut |r: &EpochReport| reports.push(r.clone()),
+            on_epoch,
             stop,
         )
-        .unwrap();
+    }
+
+    fn run(cfg: &TrainConfig, dir: &Path, stop: &AtomicBool) -> TrainOutcome {
+        let mut reports = Vec::new();
+        let mut on_epoch = |r: &EpochReport| reports.push(r.clone());
+        let out = fit_toy(cfg, dir, &mut on_epoch, stop).unwrap();
         assert_eq!(
             reports.len(),
             out.epochs_done - reports.first().map_or(out.epochs_done, |r| r.epoch - 1)
@@ -183,18 +194,7 @@ mod tests {
         run(&cfg, d.path(), &AtomicBool::new(false));
         cfg.resume = true;
         cfg.lr *= 2.0;
-        let p = cfg.check().unwrap();
-        let err = fit(
-            &p,
-            &Pipeline::default(),
-            toy_set(12, 40, 1),
-            toy_set(4, 40, 2),
-            None,
-            d.path(),
-            &mut |_: &EpochReport| {},
-            &AtomicBool::new(false),
-        )
-        .unwrap_err();
+        let err = fit_toy(&cfg, d.path(), &mut |_| {}, &AtomicBool::new(false)).unwrap_err();
         assert!(
             err.to_string().contains("different training configuration"),
             "{err}"
