@@ -227,7 +227,7 @@ pub fn building_map(data: &magcore::synth::SynthData, path: &Path) -> Result<()>
     let b = &data.building;
     let [w, h] = b.footprint_m;
     let res = 0.25;
-    let (nx, ny, grid) = data.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
+    let (nx, ny, grid) = data.field.magnitude_grid(0.0, w, 0.0, h, res, 1.1);
     let (lo, hi) = colour_range(&grid);
     let px = 12.0; // pixels per metre
     let (iw, ih) = ((w * px) as u32 + 150, (h * px) as u32 + 90);

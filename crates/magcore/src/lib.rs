@@ -60,6 +60,7 @@ pub mod gravity;
 pub mod io;
 pub mod knn;
 pub mod metrics;
+pub mod names;
 pub mod normalize;
 pub mod pipeline;
 pub mod positioning;
@@ -69,6 +70,8 @@ pub mod split;
 pub mod stats;
 pub mod sweep;
 pub mod synth;
+#[cfg(test)]
+mod testing;
 pub mod trace;
 pub mod window;
 

@@ -89,25 +89,46 @@ mod tests {
     use crate::testutil::{params_of, tiny_config, toy_set};
     use crate::{Localizer, artifact};
 
-    fn run(cfg: &TrainConfig, dir: &Path, stop: &AtomicBool) -> TrainOutcome {
+    /// [`fit`] of `cfg` on the toy training (12 traces) and validation (4) sets into `dir`.
+    fn fit_toy(
+        cfg: &TrainConfig,
+        dir: &Path,
+        on_epoch: &mut dyn FnMut(&EpochReport),
+        stop: &AtomicBool,
+    ) -> Result<TrainOutcome> {
         let p = cfg.check().unwrap();
-        let mut reports = Vec::new();
-        let out = fit(
+        let (train, val) = (toy_set(12, 40, 1), toy_set(4, 40, 2));
+        fit(
             &p,
             &Pipeline::default(),
-            toy_set(12, 40, 1),
-            toy_set(4, 40, 2),
+            train,
+            val,
             None,
             dir,
-            &mut |r: &EpochReport| reports.push(r.clone()),
+            on_epoch,
             stop,
         )
-        .unwrap();
+    }
+
+    fn run(cfg: &TrainConfig, dir: &Path, stop: &AtomicBool) -> TrainOutcome {
+        let mut reports = Vec::new();
+        let mut on_epoch = |r: &EpochReport| reports.push(r.clone());
+        let out = fit_toy(cfg, dir, &mut on_epoch, stop).unwrap();
         assert_eq!(
             reports.len(),
             out.epochs_done - reports.first().map_or(out.epochs_done, |r| r.epoch - 1)
         );
         out
+    }
+
+    /// The models saved in `a` and `b`, after asserting that their weights are equal.
+    fn same_weights(a: &Path, b: &Path) -> (Localizer, Localizer) {
+        let (la, lb) = (Localizer::load(a).unwrap(), Localizer::load(b).unwrap());
+        assert!(
+            params_of(la.network()) == params_of(lb.network()),
+            "weights differ"
+        );
+        (la, lb)
     }
 
     fn tiny() -> TrainConfig {
@@ -122,14 +143,7 @@ mod tests {
         let no = AtomicBool::new(false);
         run(&tiny(), a.path(), &no);
         run(&tiny(), b.path(), &no);
-        let (la, lb) = (
-            Localizer::load(a.path()).unwrap(),
-            Localizer::load(b.path()).unwrap(),
-        );
-        assert!(
-            params_of(la.network()) == params_of(lb.network()),
-            "weights differ"
-        );
+        let (la, lb) = same_weights(a.path(), b.path());
         let set = toy_set(3, 40, 9);
         let refs = set.windows(la.window(), None);
         assert_eq!(
@@ -161,14 +175,7 @@ mod tests {
         cfg.resume = true;
         let resumed = run(&cfg, b.path(), &AtomicBool::new(false));
         assert!(!resumed.interrupted && resumed.epochs_done == 2);
-        let (la, lb) = (
-            Localizer::load(a.path()).unwrap(),
-            Localizer::load(b.path()).unwrap(),
-        );
-        assert!(
-            params_of(la.network()) == params_of(lb.network()),
-            "weights differ"
-        );
+        same_weights(a.path(), b.path());
         let lines = |d: &Path| {
             std::fs::read_to_string(d.join("metrics.jsonl"))
                 .unwrap()
@@ -187,18 +194,7 @@ mod tests {
         run(&cfg, d.path(), &AtomicBool::new(false));
         cfg.resume = true;
         cfg.lr *= 2.0;
-        let p = cfg.check().unwrap();
-        let err = fit(
-            &p,
-            &Pipeline::default(),
-            toy_set(12, 40, 1),
-            toy_set(4, 40, 2),
-            None,
-            d.path(),
-            &mut |_: &EpochReport| {},
-            &AtomicBool::new(false),
-        )
-        .unwrap_err();
+        let err = fit_toy(&cfg, d.path(), &mut |_| {}, &AtomicBool::new(false)).unwrap_err();
         assert!(
             err.to_string().contains("different training configuration"),
             "{err}"
