@@ -516,7 +516,7 @@ mod tests {
     }
 
     #[test]
-    fn sparse_equals_burn_on_windows_shorter_than_the_taps() {
+    fn sparse_and_dilated_equal_burn_on_windows_shorter_than_the_taps() {
         let device = Device::flex().autodiff();
         // (cin, cout, k, d, w): no useful tap at all (output = bias); only negative
         // offsets (last < 0, the shifted-matmul path); one tap; odd total padding.
@@ -526,16 +526,18 @@ mod tests {
             (3, 4, 3, 8, 5),
             (3, 4, 4, 1, 3),
         ];
-        for (i, (cin, cout, k, d, w)) in cases.into_iter().enumerate() {
-            let seed = 77 + 10 * i as u64;
-            let conv = layer(cin, cout, k, d, seed, &device);
-            let x = random_tensor([2, cin, w], seed + 7, &device);
-            let probe = random_tensor([2, cout, w], seed + 9, &device);
-            let what = format!("cin {cin} cout {cout} k {k} d {d} w {w}");
-            let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
-            let sparse = conv.clone().with_imp(ConvImpl::Sparse);
-            let got = run(&sparse, &x, &probe, |c, x| c.forward(x));
-            assert_outs_close(got, &reference, &what);
+        for (imp, seed0) in [(ConvImpl::Sparse, 77), (ConvImpl::Dilated, 177)] {
+            for (i, (cin, cout, k, d, w)) in cases.into_iter().enumerate() {
+                let seed = seed0 + 10 * i as u64;
+                let conv = layer(cin, cout, k, d, seed, &device);
+                let x = random_tensor([2, cin, w], seed + 7, &device);
+                let probe = random_tensor([2, cout, w], seed + 9, &device);
+                let what = format!("{imp:?} cin {cin} cout {cout} k {k} d {d} w {w}");
+                let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
+                let other = conv.clone().with_imp(imp);
+                let got = run(&other, &x, &probe, |c, x| c.forward(x));
+                assert_outs_close(got, &reference, &what);
+            }
         }
     }
 
@@ -605,28 +607,6 @@ mod tests {
             }
         }
         println!("worst relative errors (y, dx, dw, db): {worst:?}");
-    }
-
-    #[test]
-    fn dilated_equals_burn_on_windows_shorter_than_the_taps() {
-        let device = Device::flex().autodiff();
-        let cases = [
-            (64, 128, 20, 64, 16),
-            (2, 3, 2, 7, 4),
-            (3, 4, 3, 8, 5),
-            (3, 4, 4, 1, 3),
-        ];
-        for (i, (cin, cout, k, d, w)) in cases.into_iter().enumerate() {
-            let seed = 177 + 10 * i as u64;
-            let conv = layer(cin, cout, k, d, seed, &device);
-            let x = random_tensor([2, cin, w], seed + 7, &device);
-            let probe = random_tensor([2, cout, w], seed + 9, &device);
-            let what = format!("cin {cin} cout {cout} k {k} d {d} w {w}");
-            let reference = run(&conv, &x, &probe, |c, x| c.forward(x));
-            let dil = conv.clone().with_imp(ConvImpl::Dilated);
-            let got = run(&dil, &x, &probe, |c, x| c.forward(x));
-            assert_outs_close(got, &reference, &what);
-        }
     }
 
     #[test]

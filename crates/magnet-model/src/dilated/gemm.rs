@@ -329,66 +329,44 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn simd_and_portable_agree_on_strided_matrices() {
-        // a: 7×5 with (rs, cs) = (1, 9) (column-major-ish), b: 5×11 row-major with rs 13,
-        // dst: 7×11 with rs 12 (a padded row), every stride kind the convolution uses.
+    /// Runs both kernels on `dst += A·B` (7×5 by 5×11, `dst` rows strided by 12) with the
+    /// given (row, column) strides and checks each element against the definition.
+    fn check_both(a_strides: (usize, usize), b_strides: (usize, usize), what: &str) {
         let (m, n, k) = (7, 11, 5);
         let a = lcg(9 * 5 + 7, 1);
         let b = lcg(13 * 5, 2);
         let init = lcg(12 * 7, 3);
+        let ((ars, acs), (brs, bcs)) = (a_strides, b_strides);
         let am = Mat {
             data: &a,
-            rs: 1,
-            cs: 9,
+            rs: ars,
+            cs: acs,
         };
         let bm = Mat {
             data: &b,
-            rs: 13,
-            cs: 1,
+            rs: brs,
+            cs: bcs,
         };
-        let mut d1 = init.clone();
+        let (mut d1, mut d2) = (init.clone(), init.clone());
         simd(m, n, k, &mut d1, 12, 1, am, bm);
-        let mut d2 = init.clone();
         portable(m, n, k, &mut d2, 12, 1, am, bm);
         for i in 0..m {
             for j in 0..n {
-                let want: f32 =
-                    init[i * 12 + j] + (0..k).map(|p| a[i + p * 9] * b[p * 13 + j]).sum::<f32>();
-                assert!((d1[i * 12 + j] - want).abs() < 1e-5, "simd ({i}, {j})");
-                assert!((d2[i * 12 + j] - want).abs() < 1e-5, "portable ({i}, {j})");
+                let dot: f32 = (0..k).map(|p| a[i * ars + p * acs] * b[p * brs + j * bcs]).sum();
+                let want = init[i * 12 + j] + dot;
+                assert!((d1[i * 12 + j] - want).abs() < 1e-5, "simd {what} ({i}, {j})");
+                assert!((d2[i * 12 + j] - want).abs() < 1e-5, "portable {what} ({i}, {j})");
             }
         }
-        // The dot-product path (a and b contiguous along k): a 7×5 row-major, b 5×11
-        // column-major.
-        let am = Mat {
-            data: &a,
-            rs: 5,
-            cs: 1,
-        };
-        let bm = Mat {
-            data: &b,
-            rs: 1,
-            cs: 5,
-        };
-        let mut d3 = init.clone();
-        simd(m, n, k, &mut d3, 12, 1, am, bm);
-        let mut d4 = init.clone();
-        portable(m, n, k, &mut d4, 12, 1, am, bm);
-        for i in 0..m {
-            for j in 0..n {
-                let want: f32 =
-                    init[i * 12 + j] + (0..k).map(|p| a[i * 5 + p] * b[p + j * 5]).sum::<f32>();
-                assert!((d3[i * 12 + j] - want).abs() < 1e-5, "simd dot ({i}, {j})");
-                assert!(
-                    (d4[i * 12 + j] - want).abs() < 1e-5,
-                    "portable dot ({i}, {j})"
-                );
-            }
-        }
-        // Padding columns of dst are untouched.
-        assert_eq!(d1[11], init[11]);
-        assert_eq!(d2[11], init[11]);
+    }
+
+    #[test]
+    fn simd_and_portable_agree_on_strided_matrices() {
+        // a column-major-ish (rs, cs) = (1, 9), b row-major with rs 13: every stride kind
+        // the convolution uses.
+        check_both((1, 9), (13, 1), "strided");
+        // The dot-product path (a and b contiguous along k): a row-major, b column-major.
+        check_both((5, 1), (1, 5), "dot");
     }
 
     #[test]

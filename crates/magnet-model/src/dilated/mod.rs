@@ -404,6 +404,17 @@ pub fn backward_with(
 mod tests {
     use super::*;
 
+    /// Input, weight, bias and an output-shaped probe (or output gradient) of `dims`,
+    /// drawn from `lcg` with seeds `seed..seed + 4`.
+    fn problem(dims: ConvDims, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        (
+            lcg(dims.x_len(), seed),
+            lcg(dims.w_len(), seed + 1),
+            lcg(dims.cout, seed + 2),
+            lcg(dims.y_len(), seed + 3),
+        )
+    }
+
     fn lcg(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
         (0..n)
@@ -503,10 +514,7 @@ mod tests {
             kernel: 9,
             dilation: 4,
         };
-        let x = lcg(dims.x_len(), 4);
-        let w = lcg(dims.w_len(), 5);
-        let bias = lcg(dims.cout, 6);
-        let dy = lcg(dims.y_len(), 7);
+        let (x, w, bias, dy) = problem(dims, 4);
         let run = |k| {
             let mut y = vec![0.0f32; dims.y_len()];
             forward_with(k, dims, &x, &w, &bias, true, &mut y);
@@ -536,10 +544,7 @@ mod tests {
             kernel: 5,
             dilation: 2,
         };
-        let x = lcg(dims.x_len(), 8);
-        let w = lcg(dims.w_len(), 9);
-        let bias = lcg(dims.cout, 10);
-        let probe = lcg(dims.y_len(), 11);
+        let (x, w, bias, probe) = problem(dims, 8);
         // loss = Σ probe · y without ReLU (linear, so central differences are exact up to
         // rounding).
         let loss = |x: &[f32], w: &[f32], bias: &[f32]| -> f64 {
@@ -599,10 +604,7 @@ mod tests {
             kernel: 7,
             dilation: 2,
         };
-        let x = lcg(dims.x_len(), 12);
-        let w = lcg(dims.w_len(), 13);
-        let bias = lcg(dims.cout, 14);
-        let dy = lcg(dims.y_len(), 15);
+        let (x, w, bias, dy) = problem(dims, 12);
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
