@@ -19,7 +19,7 @@ fuzz_target!(|data: &[u8]| {
         for t in &traces {
             assert!(t.validate().is_ok(), "cache returned an invalid trace");
         }
-        let again = cache::to_bytes(&traces).expect("a loaded cache serialises");
+        let again = cache::to_bytes(&traces).expect("a loaded cache serializes");
         let back = cache::from_bytes(&again, Path::new("again.bin")).expect("round trip");
         assert_eq!(back.len(), traces.len());
     }

@@ -68,7 +68,7 @@ pub enum Command {
     Pf(PfArgs),
     /// Export a trained network to ONNX: raw feature windows in, (x, y) metres out.
     ///
-    /// The normaliser is part of the graph. Needs a magcli built with `--features onnx`.
+    /// The normalizer is part of the graph. Needs a magcli built with `--features onnx`.
     ///
     /// Example: magcli export --model runs/csl-inv --onnx csl-inv.onnx
     Export(ExportArgs),
@@ -195,7 +195,7 @@ pub struct TrainArgs {
     /// Run directory [default: runs/<building>-<features>-<model>-<seed>].
     #[arg(long, value_name = "RUN_DIR")]
     pub out: Option<PathBuf>,
-    /// Seed of split, initialisation and shuffling [default: 0].
+    /// Seed of split, initialization and shuffling [default: 0].
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
     /// Continue a killed or interrupted run from its last checkpoint.

@@ -26,7 +26,7 @@ pub struct Loaded {
     pub label: String,
     /// Dataset kind: synth, magpie, ilc20, csv.
     pub dataset: String,
-    /// SHA-256 of the traces' cache serialisation: the data fingerprint of run records.
+    /// SHA-256 of the traces' cache serialization: the data fingerprint of run records.
     pub fingerprint: String,
     /// What the reader warned about or repaired.
     pub report: ReadReport,
@@ -239,7 +239,7 @@ fn finish(
     })
 }
 
-/// SHA-256 (hex) of the traces' compact serialisation.
+/// SHA-256 (hex) of the traces' compact serialization.
 pub fn fingerprint(traces: &[Trace]) -> Result<String> {
     let bytes = magcore::cache::to_bytes(traces)?;
     Ok(hex(&Sha256::digest(&bytes)))

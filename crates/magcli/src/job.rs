@@ -46,7 +46,7 @@ pub struct TrainOverrides {
     pub train_rotation: Option<String>,
     /// Redraw random training rotations every epoch.
     pub redraw_rotation: bool,
-    /// Seed of split, initialisation and shuffling.
+    /// Seed of split, initialization and shuffling.
     pub seed: Option<u64>,
     /// Batch size.
     pub batch_size: Option<usize>,
@@ -76,7 +76,7 @@ pub struct TrainJob {
     pub test_stride: usize,
     /// Feature pipeline.
     pub pipeline: Pipeline,
-    /// Training settings (network, optimiser, windows, rotation, seed).
+    /// Training settings (network, optimizer, windows, rotation, seed).
     pub train: TrainConfig,
 }
 
@@ -163,7 +163,7 @@ impl TrainJob {
     }
 }
 
-/// The training settings: network, optimiser, windows, rotation, seed.
+/// The training settings: network, optimizer, windows, rotation, seed.
 fn resolve_train(a: &TrainOverrides, f: &ExperimentFile) -> Result<TrainConfig> {
     let arch: Arch = parse(
         "--model",

@@ -7,7 +7,7 @@
 //! `ILC_ROOT` defaults to `../shared/data/ilc20` (from the workspace root) and `PARTICLES` to
 //! 10000. Per floor: 70% of traces (split seed 0) build the map, the walkable grid (training
 //! positions dilated by 3 m) and the PDR calibration (heading offset and step-length scale
-//! against the waypoint directions); every test trace is then localised from an unknown start.
+//! against the waypoint directions); every test trace is then localized from an unknown start.
 //! Diagnostics printed per floor: coverage, the map's residual at the true positions (also
 //! without a per-trace bias), dead reckoning from the true start, the field's semivariance
 //! within and across traces by ground-truth distance, and a ground-truth time-shift scan.
@@ -347,7 +347,7 @@ fn variants(base: &EvalConfig, quick: bool) -> Vec<(&'static str, EvalConfig)> {
     variants
 }
 
-/// Localises the test traces with each variant and prints one table row per variant, after
+/// Localizes the test traces with each variant and prints one table row per variant, after
 /// the mean-position guess.
 fn filter_table(
     name: &str,
@@ -365,7 +365,7 @@ fn filter_table(
     let f1 = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     for (k, (vname, cfg)) in variants.iter().enumerate() {
         let s = floor
-            .localise(cfg, traces, prepared, &split.test, None, |_| {})?
+            .localize(cfg, traces, prepared, &split.test, None, |_| {})?
             .summary;
         if k == 0 {
             println!(

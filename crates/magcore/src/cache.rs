@@ -37,7 +37,7 @@ struct Entry {
     attitude: bool,
 }
 
-/// Serialises traces to bytes.
+/// Serializes traces to bytes.
 pub fn to_bytes(traces: &[Trace]) -> Result<Vec<u8>> {
     let header = Header {
         version: CACHE_VERSION,
@@ -238,7 +238,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
 }
 
 /// Checks what [`Trace::validate`] leaves out: finite times, gyroscope, heights and
-/// attitudes (a zero quaternion in the file normalises to NaN).
+/// attitudes (a zero quaternion in the file normalizes to NaN).
 fn check_optional_streams(t: &Trace) -> Result<()> {
     let bad = |what: &str, i: usize| {
         Err(Error::data(

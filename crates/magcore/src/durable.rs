@@ -50,10 +50,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     sync_dir(dir).map_err(|e| Error::io(dir, e))
 }
 
-/// Serialises `value` as pretty JSON (with a trailing newline) into `path`, atomically.
+/// Serializes `value` as pretty JSON (with a trailing newline) into `path`, atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let mut bytes = serde_json::to_vec_pretty(value)
-        .map_err(|e| Error::data(path, format!("cannot serialise JSON: {e}")))?;
+        .map_err(|e| Error::data(path, format!("cannot serialize JSON: {e}")))?;
     bytes.push(b'\n');
     write_atomic(path, &bytes)
 }

@@ -1,7 +1,7 @@
 //! k-nearest-neighbour fingerprinting on windows: the classic non-learned baseline.
 //!
 //! Each window is reduced to every `decimate`-th sample ending at its last sample, per
-//! channel, standardised with the training windows' per-channel mean and standard deviation
+//! channel, standardized with the training windows' per-channel mean and standard deviation
 //! and flattened; a query predicts the (uniform or inverse-distance weighted) mean position
 //! of the `k` nearest training windows (brute force, squared Euclidean distance, f32).
 //!
@@ -110,7 +110,7 @@ impl KnnFingerprint {
         for w in windows {
             extract(set, w, taps, decimate, &mut knn.data);
         }
-        // Per-channel standardisation over all kept training samples.
+        // Per-channel standardization over all kept training samples.
         let dim = channels * taps;
         let rows = windows.len() as f64;
         for c in 0..channels {

@@ -7,7 +7,7 @@
 //! traces into network windows, [`pipeline`] chains these steps, [`split`] divides traces
 //! into training, validation and test; [`metrics`] scores positions. **Trajectory-level
 //! positioning** ([`positioning`]): pedestrian dead reckoning, a magnetic map, the walkable
-//! area and a particle filter that localises whole traces from an unknown start. Beside
+//! area and a particle filter that localizes whole traces from an unknown start. Beside
 //! both, [`synth`] simulates buildings and hand-held walks, and [`sweep`] analyses the rows
 //! of a rotation sweep (threshold angles, summary) from any sweep.csv. One implementation
 //! each, used by every module: [`stats`] (quantiles), [`geometry`] (distance, path length,

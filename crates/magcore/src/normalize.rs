@@ -1,4 +1,4 @@
-//! Normalisation statistics: fitted on training traces only, stored in model artifacts,
+//! Normalization statistics: fitted on training traces only, stored in model artifacts,
 //! applied at inference.
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +27,7 @@ impl Normalizer {
         if train.is_empty() || c == 0 {
             return Err(Error::data(
                 "",
-                "cannot fit normalisation on an empty training set",
+                "cannot fit normalization on an empty training set",
             ));
         }
         let mut sum = vec![0f64; c];
@@ -68,13 +68,13 @@ impl Normalizer {
         })
     }
 
-    /// Normalises features in place: `(v - mean) / std` per channel.
+    /// Normalizes features in place: `(v - mean) / std` per channel.
     pub fn apply(&self, f: &mut FeatureMatrix) -> Result<()> {
         if f.channels != self.feat_mean.len() {
             return Err(Error::data(
                 "",
                 format!(
-                    "features have {} channels, normalisation expects {}",
+                    "features have {} channels, normalization expects {}",
                     f.channels,
                     self.feat_mean.len()
                 ),
@@ -90,12 +90,12 @@ impl Normalizer {
         Ok(())
     }
 
-    /// Normalises every trace of a set in place.
+    /// Normalizes every trace of a set in place.
     pub fn apply_set(&self, set: &mut SequenceSet) -> Result<()> {
         set.features.iter_mut().try_for_each(|f| self.apply(f))
     }
 
-    /// Position to normalised network target.
+    /// Position to normalized network target.
     pub fn pos_to_target(&self, p: [f64; 2]) -> [f32; 2] {
         [
             ((p[0] - self.pos_mean[0]) / self.pos_std[0]) as f32,
@@ -103,7 +103,7 @@ impl Normalizer {
         ]
     }
 
-    /// Normalised network output to position in metres.
+    /// Normalized network output to position in metres.
     pub fn target_to_pos(&self, t: [f32; 2]) -> [f64; 2] {
         [
             t[0] as f64 * self.pos_std[0] + self.pos_mean[0],
@@ -117,7 +117,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn normalised_training_features_have_zero_mean_unit_std() {
+    fn normalized_training_features_have_zero_mean_unit_std() {
         let mut s = SequenceSet::default();
         let data: Vec<f32> = (0..20).map(|i| (i * i) as f32).collect();
         s.push(

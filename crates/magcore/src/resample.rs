@@ -189,7 +189,7 @@ pub fn interp_scalar(t_s: &[f64], v: &[f64], grid: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// Sign-aligned normalised linear interpolation (nlerp) of a rotation stream at the sorted
+/// Sign-aligned normalized linear interpolation (nlerp) of a rotation stream at the sorted
 /// times `grid`: `q` and `-q` are the same rotation, so the second quaternion is flipped
 /// when the two point into opposite half-spaces.
 pub fn interp_quat(

@@ -229,7 +229,7 @@ pub fn crossing(raw: &[(f64, f64)], inv: &[(f64, f64)]) -> Option<Crossing> {
 }
 
 /// The threshold angle of one (scenario, model): where its raw curve crosses above its inv
-/// curve. Serialised as an entry of threshold.json (keys in alphabetical order there).
+/// curve. Serialized as an entry of threshold.json (keys in alphabetical order there).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Threshold {
     /// Rotation scenario.

@@ -777,7 +777,7 @@ fn ilc_cases() -> Vec<Case> {
             files: vec![(ILC.into(), Vec::new())],
             read: ILC,
             via: Via::Read(Format::Auto),
-            expect: err(&[ILC_NAME, "not a recognised file", "ilc"]),
+            expect: err(&[ILC_NAME, "not a recognized file", "ilc"]),
         },
         ilc_case(
             "ilc_row_cut_mid_number",
@@ -902,7 +902,7 @@ fn ilc_cases() -> Vec<Case> {
             files: vec![(ILC.into(), garbage(4096, 5))],
             read: ILC,
             via: Via::Read(Format::Auto),
-            expect: err(&[ILC_NAME, "not a recognised file"]),
+            expect: err(&[ILC_NAME, "not a recognized file"]),
         },
     ]
 }

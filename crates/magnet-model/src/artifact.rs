@@ -1,4 +1,4 @@
-//! Run directories: `config.json` (network, pipeline, window, normaliser), `weights.bpk`
+//! Run directories: `config.json` (network, pipeline, window, normalizer), `weights.bpk`
 //! (burnpack) and `meta.json` (format version, weights checksum, seed, version).
 //!
 //! Writes are atomic per file (`*.tmp` then rename) and `meta.json` is written last as the
@@ -42,7 +42,7 @@ pub struct ArtifactConfig {
     pub pipeline: Pipeline,
     /// Window length and stride used in training.
     pub window: WindowConfig,
-    /// Feature and position normalisation fitted on the training traces.
+    /// Feature and position normalization fitted on the training traces.
     pub normalizer: Normalizer,
 }
 
@@ -68,7 +68,7 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// Serialises `value` as pretty JSON into `path`, atomically and durably.
+/// Serializes `value` as pretty JSON into `path`, atomically and durably.
 pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     Ok(magcore::durable::write_json(path, value)?)
 }
@@ -188,7 +188,7 @@ pub fn load(dir: &Path) -> Result<Artifact> {
         return Err(ModelError::parse(
             &config_path,
             format!(
-                "inconsistent channels: in_channels {}, network {}, features `{}` ({}), normaliser {}",
+                "inconsistent channels: in_channels {}, network {}, features `{}` ({}), normalizer {}",
                 config.in_channels,
                 config.network.in_channels(),
                 config.pipeline.features,

@@ -69,12 +69,12 @@ impl LstmRegressorConfig {
 pub struct LstmRegressor {
     /// The recurrent layer (batch first).
     pub lstm: Lstm,
-    /// Output layer: normalised (x, y).
+    /// Output layer: normalized (x, y).
     pub out: Linear,
 }
 
 impl LstmRegressor {
-    /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
+    /// `[batch, channels, time]` -> `[batch, 2]` (normalized position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
         self.out.forward(self.embed(x)) // [b, 2]
     }

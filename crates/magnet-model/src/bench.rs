@@ -69,7 +69,7 @@ impl MagNetArch {
     }
 }
 
-/// One benchmark result; serialises with the peer bench's JSON keys.
+/// One benchmark result; serializes with the peer bench's JSON keys.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
     /// Implementation name, "burn-flex".

@@ -87,7 +87,7 @@ pub struct SameConv1dConfig {
 }
 
 impl SameConv1dConfig {
-    /// Builds the layer with PyTorch's default initialisation (weight and bias
+    /// Builds the layer with PyTorch's default initialization (weight and bias
     /// uniform in ±1/√(in·k)).
     pub fn init(&self, device: &Device) -> SameConv1d {
         let fan_in = self.in_channels * self.kernel;
@@ -213,7 +213,7 @@ impl SameConv1d {
         if taps.is_empty() {
             // Only padding is read: the output is the bias. The zero term keeps the
             // weight and input in the graph so their (zero) gradients exist, as with
-            // `ConvImpl::Burn` (the optimiser then treats both implementations alike).
+            // `ConvImpl::Burn` (the optimizer then treats both implementations alike).
             let zero = (self.weight.val().sum() + x.sum()).reshape([1, 1, 1]) * 0.0;
             return bias.expand([batch, cout, w]) + zero;
         }
@@ -405,9 +405,9 @@ mod tests {
     }
 
     #[test]
-    fn config_serialises_imp_lowercase() {
+    fn config_serializes_imp_lowercase() {
         let cfg = SameConv1dConfig::new(2, 4, 5, 1).with_imp(ConvImpl::Sparse);
-        let json = serde_json::to_string(&cfg).expect("serialise");
+        let json = serde_json::to_string(&cfg).expect("serialize");
         assert!(json.contains("\"sparse\""), "{json}");
     }
 

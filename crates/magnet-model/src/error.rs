@@ -80,7 +80,7 @@ pub enum ModelError {
     /// The network could not be exported to ONNX (feature `onnx`).
     #[error("ONNX export failed: {0}")]
     Export(String),
-    /// An error from magcore (features, windows, normalisation, pipeline).
+    /// An error from magcore (features, windows, normalization, pipeline).
     #[error(transparent)]
     Core(#[from] magcore::Error),
 }

@@ -3,7 +3,7 @@
 //! inference ([`Localizer`], [`StreamLocator`]).
 //!
 //! Every network maps `[batch, channels, time]` feature windows to `[batch, 2]`, the
-//! normalised (x, y) at the window's last sample; the [`magcore::normalize::Normalizer`]
+//! normalized (x, y) at the window's last sample; the [`magcore::normalize::Normalizer`]
 //! stored with the weights turns it into metres.
 #![warn(missing_docs)]
 

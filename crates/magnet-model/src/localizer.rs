@@ -21,7 +21,7 @@ use crate::uncertainty::{Estimate, HeadFitConfig, UNCERTAINTY_FILE, UncertaintyH
 /// Windows per forward call in batched prediction.
 pub const PREDICT_BATCH: usize = 256;
 
-/// A trained network with its feature pipeline, window and normaliser.
+/// A trained network with its feature pipeline, window and normalizer.
 #[derive(Debug, Clone)]
 pub struct Localizer {
     config: ArtifactConfig,
@@ -83,7 +83,7 @@ impl Localizer {
         self.config.window
     }
 
-    /// The normaliser fitted on the training traces.
+    /// The normalizer fitted on the training traces.
     pub fn normalizer(&self) -> &Normalizer {
         &self.config.normalizer
     }
@@ -137,7 +137,7 @@ impl Localizer {
         self.config.in_channels
     }
 
-    /// Normalises a `[n, C, W]` buffer in place and runs the network: positions in metres
+    /// Normalizes a `[n, C, W]` buffer in place and runs the network: positions in metres
     /// and, with `embed`, the hidden activations (flat `[n, hidden]`; empty otherwise).
     fn forward_raw(
         &self,
@@ -147,7 +147,7 @@ impl Localizer {
     ) -> Result<(Vec<[f64; 2]>, Vec<f32>)> {
         let (c, w) = (self.channels(), self.config.window.len);
         let nz = &self.config.normalizer;
-        self.normalise(buf);
+        self.normalize(buf);
         let x = Tensor::<3>::from_data(TensorData::new(buf.to_vec(), [n, c, w]), &self.device);
         let vec = |t: Tensor<2>| {
             t.into_data()
@@ -167,8 +167,8 @@ impl Localizer {
         Ok((pos, h))
     }
 
-    /// Normalises `[n, C, W]` features in place.
-    fn normalise(&self, buf: &mut [f32]) {
+    /// Normalizes `[n, C, W]` features in place.
+    fn normalize(&self, buf: &mut [f32]) {
         let (c, w) = (self.channels(), self.config.window.len);
         let nz = &self.config.normalizer;
         for (i, v) in buf.iter_mut().enumerate() {
@@ -189,13 +189,13 @@ impl Localizer {
     }
 
     /// [`Localizer::forward_raw`] appending the positions to `out`.
-    fn run_normalising(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
+    fn run_normalizing(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
         out.extend(self.forward_raw(buf, n, false)?.0);
         Ok(())
     }
 
-    /// Like `run_normalising`, with the head's covariance for every window.
-    fn run_normalising_estimates(
+    /// Like `run_normalizing`, with the head's covariance for every window.
+    fn run_normalizing_estimates(
         &self,
         head: &UncertaintyHead,
         buf: &mut [f32],
@@ -258,7 +258,7 @@ impl Localizer {
             ))
         })?;
         self.batched(set, refs, |buf, n, out| {
-            self.run_normalising_estimates(head, buf, n, out)
+            self.run_normalizing_estimates(head, buf, n, out)
         })
     }
 
@@ -287,7 +287,7 @@ impl Localizer {
         Ok(self.timed(trace, &refs, est))
     }
 
-    /// Positions (m) of `n` raw (unnormalised) feature windows laid out `[n, C, W]`
+    /// Positions (m) of `n` raw (unnormalized) feature windows laid out `[n, C, W]`
     /// channel-major, as [`SequenceSet::fill_inputs`] writes them.
     pub fn predict_windows(&self, inputs: &[f32], n: usize) -> Result<Vec<[f64; 2]>> {
         let per = self.channels() * self.config.window.len;
@@ -305,14 +305,14 @@ impl Localizer {
         for chunk in inputs.chunks(PREDICT_BATCH * per) {
             buf.clear();
             buf.extend_from_slice(chunk);
-            self.run_normalising(&mut buf, chunk.len() / per, &mut out)?;
+            self.run_normalizing(&mut buf, chunk.len() / per, &mut out)?;
         }
         Ok(out)
     }
 
-    /// Positions (m) of the windows `refs` of a raw (unnormalised) `set`, batched.
+    /// Positions (m) of the windows `refs` of a raw (unnormalized) `set`, batched.
     pub fn predict_set(&self, set: &SequenceSet, refs: &[WindowRef]) -> Result<Vec<[f64; 2]>> {
-        self.batched(set, refs, |buf, n, out| self.run_normalising(buf, n, out))
+        self.batched(set, refs, |buf, n, out| self.run_normalizing(buf, n, out))
     }
 
     /// Errors unless `set` has the model's channels and every window of `refs` fits it.
@@ -381,7 +381,7 @@ impl Localizer {
     }
 }
 
-/// Streaming localisation: push one sample at a time, get a position every `every`
+/// Streaming localization: push one sample at a time, get a position every `every`
 /// samples once a full window is in.
 ///
 /// Features come from [`magcore::features::StreamFeatures`], the streaming form of the
@@ -464,13 +464,13 @@ impl StreamLocator {
             self.buf.extend(ch.iter());
         }
         if let Some(plan) = self.plan.as_mut() {
-            self.loc.normalise(&mut self.buf);
+            self.loc.normalize(&mut self.buf);
             let y = plan.forward(&self.buf);
             return Ok(Some((t_s, self.loc.config.normalizer.target_to_pos(y))));
         }
         let mut out = Vec::with_capacity(1);
         let mut buf = std::mem::take(&mut self.buf);
-        let r = self.loc.run_normalising(&mut buf, 1, &mut out);
+        let r = self.loc.run_normalizing(&mut buf, 1, &mut out);
         self.buf = buf;
         r?;
         Ok(out.first().map(|p| (t_s, *p)))

@@ -1,5 +1,5 @@
 //! MagNet: a stack of 'same'-padded dilated 1D convolutions + ReLU, a global mean over time,
-//! Dense 64 + ReLU and Dense 2 regressing the normalised (x, y) at the window's last sample.
+//! Dense 64 + ReLU and Dense 2 regressing the normalized (x, y) at the window's last sample.
 //!
 //! The layer table is data ([`ConvLayer`] rows), so a user can define a variant in TOML;
 //! [`MagNetConfig::s`] and [`MagNetConfig::xl`] are the paper's presets.
@@ -123,7 +123,7 @@ impl MagNetConfig {
             .sum::<usize>()
     }
 
-    /// Builds the network (burn's default initialisation; see [`crate::network`] for the
+    /// Builds the network (burn's default initialization; see [`crate::network`] for the
     /// seeded one used in training).
     pub fn init(&self, device: &Device) -> MagNet {
         let mut cin = self.in_channels;
@@ -154,12 +154,12 @@ pub struct MagNet {
     pub relu: Relu,
     /// Hidden dense layer (ReLU after).
     pub dense: Linear,
-    /// Output layer: normalised (x, y).
+    /// Output layer: normalized (x, y).
     pub out: Linear,
 }
 
 impl MagNet {
-    /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
+    /// `[batch, channels, time]` -> `[batch, 2]` (normalized position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
         self.out.forward(self.embed(x)) // [b, 2]
     }

@@ -1,7 +1,7 @@
 //! [`Network`]: the one module type training and inference use for every [`Arch`], and its
 //! serialisable [`NetworkConfig`].
 //!
-//! Initialisation is seeded by our own RNG ([`NetworkConfig::init_seeded`]), not burn's
+//! Initialization is seeded by our own RNG ([`NetworkConfig::init_seeded`]), not burn's
 //! process-wide one (shared by all threads), so the same seed gives the same weights even
 //! while other code draws burn random numbers concurrently.
 use burn::module::{ModuleMapper, Param};
@@ -99,7 +99,7 @@ impl NetworkConfig {
         }
     }
 
-    /// Builds the network with burn's initialisation (draws from burn's global RNG).
+    /// Builds the network with burn's initialization (draws from burn's global RNG).
     pub fn init(&self, device: &Device) -> Network {
         match self {
             NetworkConfig::MagNet(c) => Network::MagNet(c.init(device)),
@@ -146,7 +146,7 @@ impl ModuleMapper for SeededInit {
 }
 
 /// Every architecture behind one module type.
-// The LSTM variant is ~2.4 KB of handles: moved once per optimiser step, negligible.
+// The LSTM variant is ~2.4 KB of handles: moved once per optimizer step, negligible.
 #[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum Network {
@@ -157,7 +157,7 @@ pub enum Network {
 }
 
 impl Network {
-    /// `[batch, channels, time]` -> `[batch, 2]` (normalised position at the last sample).
+    /// `[batch, channels, time]` -> `[batch, 2]` (normalized position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
         match self {
             Network::MagNet(n) => n.forward(x),
@@ -165,7 +165,7 @@ impl Network {
         }
     }
 
-    /// `[batch, channels, time]` -> (`[batch, 2]` normalised positions, `[batch, hidden]`
+    /// `[batch, channels, time]` -> (`[batch, 2]` normalized positions, `[batch, hidden]`
     /// activations the output layer reads), from one pass.
     pub fn forward_embed(&self, x: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
         let (h, out) = match self {

@@ -24,7 +24,7 @@ use crate::localizer::Localizer;
 use crate::magnet::MagNet;
 use crate::network::Network;
 
-/// A MagNet with the input and output normalisation as parameters (ONNX initializers).
+/// A MagNet with the input and output normalization as parameters (ONNX initializers).
 #[derive(Module, Debug)]
 struct Exported {
     net: MagNet,
@@ -56,7 +56,7 @@ impl Exported {
     }
 }
 
-/// A serialised ONNX model of a [`Localizer`] and its tensor shapes.
+/// A serialized ONNX model of a [`Localizer`] and its tensor shapes.
 #[derive(Debug, Clone)]
 pub struct OnnxExport {
     bytes: Vec<u8>,
@@ -85,7 +85,7 @@ impl OnnxExport {
     }
 }
 
-/// Exports `loc`'s network with its normaliser for a fixed `batch` size.
+/// Exports `loc`'s network with its normalizer for a fixed `batch` size.
 ///
 /// Errors: `batch` is 0, the network is an LSTM, or burn-onnx cannot lower the graph.
 pub fn export(loc: &Localizer, batch: usize) -> Result<OnnxExport> {
@@ -105,7 +105,7 @@ pub fn export(loc: &Localizer, batch: usize) -> Result<OnnxExport> {
     let (c, w) = (loc.config().in_channels, loc.window().len);
     if nz.feat_mean.len() != c || nz.feat_std.len() != c {
         return Err(ModelError::Input(format!(
-            "normaliser has {} means and {} deviations for {c} channels",
+            "normalizer has {} means and {} deviations for {c} channels",
             nz.feat_mean.len(),
             nz.feat_std.len()
         )));

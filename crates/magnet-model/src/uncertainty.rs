@@ -119,7 +119,7 @@ pub struct HeadFitConfig {
     pub steps: usize,
     /// Adam learning rate.
     pub lr: f64,
-    /// L2 penalty on the head's weights (standardised inputs).
+    /// L2 penalty on the head's weights (standardized inputs).
     pub l2: f64,
 }
 
@@ -136,7 +136,7 @@ impl Default for HeadFitConfig {
 /// The L2 penalties [`UncertaintyHead::fit_grouped`] chooses from.
 pub const L2_GRID: [f64; 5] = [0.01, 0.1, 1.0, 10.0, 100.0];
 
-/// Linear map from the standardised hidden activations to (ln σx, ln σy, atanh-like ρ),
+/// Linear map from the standardized hidden activations to (ln σx, ln σy, atanh-like ρ),
 /// plus the constant covariance of the same residuals for comparison.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -147,7 +147,7 @@ pub struct UncertaintyHead {
     pub sha256_weights: String,
     /// Width of the hidden activations.
     pub hidden: usize,
-    /// Per-activation mean used to standardise the input.
+    /// Per-activation mean used to standardize the input.
     pub feat_mean: Vec<f64>,
     /// Per-activation standard deviation (≥ 1e-6).
     pub feat_std: Vec<f64>,

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use magcore::Trace;
 use magcore::positioning::particle::{
-    EvalConfig, EvalSummary, Floor, Localisation, ParticleConfig, WindowFix, evaluate_traces,
+    EvalConfig, EvalSummary, Floor, Localization, ParticleConfig, WindowFix, evaluate_traces,
 };
 use magcore::split::Split;
 use magnet_model::Localizer;
@@ -46,21 +46,21 @@ pub fn run(a: &PfArgs) -> Result<()> {
         Some(loc) => Some(window_fixes(loc, &loaded.traces, &split.test, a)?),
         None => None,
     };
-    let pb = crate::progress::bar(split.test.len() as u64, "localising");
+    let pb = crate::progress::bar(split.test.len() as u64, "localizing");
     let (floor, ev) = evaluate_traces(
         &cfg,
         &loaded.traces,
         &split.train,
         &split.test,
         cnn.as_ref().map(|c| c.fixes.as_slice()),
-        |l: &Localisation| {
+        |l: &Localization| {
             pb.inc(1);
             tracing::info!(
                 trace = %ids[l.trace],
                 online_m = l.online.mean_m,
                 smoothed_m = l.smoothed.mean_m,
                 ttff_s = ?l.online.ttff_s,
-                "trace localised"
+                "trace localized"
             );
         },
     )?;
@@ -157,7 +157,7 @@ fn pf_config(a: &PfArgs) -> Result<EvalConfig> {
     Ok(cfg)
 }
 
-/// Draws the first `--trace-plots` localised traces (DIR/pf_trace<k>.png) on the floor
+/// Draws the first `--trace-plots` localized traces (DIR/pf_trace<k>.png) on the floor
 /// plan when there is one; returns the files written.
 fn draw_traces(
     a: &PfArgs,
@@ -166,7 +166,7 @@ fn draw_traces(
     ids: &[String],
     test: &[usize],
     floor: &Floor,
-    locs: &[Localisation],
+    locs: &[Localization],
 ) -> Result<Vec<String>> {
     let floor_wh = floor_size(traces, test);
     let plan = match floor_wh {
@@ -317,7 +317,7 @@ fn write_positions(
     path: &Path,
     traces: &[Trace],
     ids: &[String],
-    locs: &[Localisation],
+    locs: &[Localization],
 ) -> Result<()> {
     let mut s = String::from(
         "trace,t_s,x_true,y_true,x_online,y_online,x_smoothed,y_smoothed,error_online_m,error_smoothed_m\n",

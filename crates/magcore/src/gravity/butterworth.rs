@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
 
-/// Coefficients of a normalised biquad `y = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2`.
+/// Coefficients of a normalized biquad `y = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Biquad {
     b0: f64,
@@ -76,7 +76,7 @@ impl State {
 
 /// Streaming 2nd-order Butterworth low-pass of the accelerometer, returning the unit up-vector.
 ///
-/// The first sample initialises the filter at its steady state (no start transient).
+/// The first sample initializes the filter at its steady state (no start transient).
 ///
 /// ```
 /// use magcore::gravity::CausalButterworth;
@@ -119,7 +119,7 @@ impl CausalButterworth {
         self.last_up
     }
 
-    /// Forgets the state: the next sample re-initialises the filter.
+    /// Forgets the state: the next sample re-initializes the filter.
     pub fn reset(&mut self) {
         self.state = None;
         self.last_up = Vector3::z();
@@ -136,7 +136,7 @@ fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
     v.iter().sum::<Vector3<f64>>() / v.len().max(1) as f64
 }
 
-/// Normalises the low-passed vectors in place; errors on a vanishing one (free fall).
+/// Normalizes the low-passed vectors in place; errors on a vanishing one (free fall).
 fn normalize_all(v: &mut [Vector3<f64>]) -> Result<()> {
     for (i, x) in v.iter_mut().enumerate() {
         *x = x.try_normalize(1e-9).ok_or_else(|| {
@@ -151,8 +151,8 @@ fn normalize_all(v: &mut [Vector3<f64>]) -> Result<()> {
     Ok(())
 }
 
-/// The causal pass of `c` over `acc` (state initialised at the steady state of the mean of
-/// the first `init_len` samples), not normalised.
+/// The causal pass of `c` over `acc` (state initialized at the steady state of the mean of
+/// the first `init_len` samples), not normalized.
 fn forward(c: &Biquad, acc_ms2: &[Vector3<f64>], init_len: usize) -> Vec<Vector3<f64>> {
     let mut out = Vec::with_capacity(acc_ms2.len());
     if acc_ms2.is_empty() {
@@ -163,7 +163,7 @@ fn forward(c: &Biquad, acc_ms2: &[Vector3<f64>], init_len: usize) -> Vec<Vector3
     out
 }
 
-/// Low-passes `acc` causally (state initialised at the steady state of the mean of the
+/// Low-passes `acc` causally (state initialized at the steady state of the mean of the
 /// first filter time constant of samples) and returns unit up-vectors.
 pub fn up_causal(
     acc_ms2: &[Vector3<f64>],
@@ -177,7 +177,7 @@ pub fn up_causal(
 }
 
 /// Zero-phase low-pass: forward pass as [`up_causal`], then a backward pass over its output
-/// with the state initialised at the steady state of the mean of its last samples. The
+/// with the state initialized at the steady state of the mean of its last samples. The
 /// magnitude response is squared (−6 dB at the cutoff) and there is no lag.
 pub fn up_zero_phase(
     acc_ms2: &[Vector3<f64>],

@@ -58,7 +58,7 @@ impl MadgwickImu {
     /// Feeds one accelerometer (m/s², specific force) and gyroscope (rad/s) sample taken
     /// `dt_s` after the previous one; returns the unit up-vector in the sensor frame.
     ///
-    /// The first sample initialises the attitude from the accelerometer (zero yaw).
+    /// The first sample initializes the attitude from the accelerometer (zero yaw).
     pub fn update(
         &mut self,
         acc_ms2: Vector3<f64>,
@@ -104,7 +104,7 @@ impl MadgwickImu {
     }
 }
 
-/// Runs the filter over a whole recording at `rate_hz`, the attitude initialised from the
+/// Runs the filter over a whole recording at `rate_hz`, the attitude initialized from the
 /// mean of the first 0.5 s of accelerometer samples; returns unit up-vectors.
 pub fn up_imu(
     acc_ms2: &[Vector3<f64>],
@@ -157,7 +157,7 @@ mod tests {
         for _ in 0..2000 {
             up = f.update(acc, Vector3::zeros(), 0.02);
         }
-        // A fixed-size normalised quaternion step of beta*dt chatters within about a rotation
+        // A fixed-size normalized quaternion step of beta*dt chatters within about a rotation
         // of 2*beta*dt = 4e-3 rad of the optimum.
         let err = up.angle(&acc.normalize());
         assert!(err < 5e-3, "{err} rad");

@@ -260,7 +260,7 @@ pub fn detect(path: &Path, is_dir: bool) -> Result<Format> {
         }
         return Err(Error::data(
             path,
-            "not a recognised file: tried magpie (directory), ilc (trace .txt), csv (.csv)",
+            "not a recognized file: tried magpie (directory), ilc (trace .txt), csv (.csv)",
         ));
     }
     let files = walk_files(path)?;

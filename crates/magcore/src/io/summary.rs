@@ -80,7 +80,7 @@ fn rate(t: &Trace) -> f64 {
     raw_rate_hz(&t.meta).unwrap_or(t.rate_hz)
 }
 
-/// Summarises traces overall and per (building, floor).
+/// Summarizes traces overall and per (building, floor).
 ///
 /// ```
 /// use magcore::{Trace, TraceMeta};

@@ -111,7 +111,7 @@ pub struct MagMap {
     pub prior_var: Vec<f64>,
 }
 
-/// Normalised Gaussian taps out to 3σ, in cells.
+/// Normalized Gaussian taps out to 3σ, in cells.
 fn gaussian_taps(sigma_cells: f64) -> Vec<f64> {
     let r = (3.0 * sigma_cells).ceil() as i64;
     let taps: Vec<f64> = (-r..=r)

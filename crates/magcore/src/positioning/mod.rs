@@ -1,4 +1,4 @@
-//! Trajectory-level positioning, the second half of magcore: a whole trace localised from an
+//! Trajectory-level positioning, the second half of magcore: a whole trace localized from an
 //! unknown start, rather than one window at a time.
 //!
 //! - [`pdr`]: pedestrian dead reckoning (steps, their length and heading) and its

@@ -33,7 +33,7 @@ pub struct SynthConfig {
     /// Catmull-Rom interpolated in between (1 = exact everywhere; default 2, i.e. 25 Hz,
     /// about 5 cm apart at walking speed, interpolation error below 0.01 µT).
     pub field_eval_stride: usize,
-    /// Perfect sensors (no noise, bias, iron or quantisation), for tests.
+    /// Perfect sensors (no noise, bias, iron or quantization), for tests.
     pub ideal_sensors: bool,
     /// Building generator.
     pub building: BuildingParams,

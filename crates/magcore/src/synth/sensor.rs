@@ -1,5 +1,5 @@
 //! Smartphone sensor errors (docs/synthetic-data-physics.md §6): magnetometer soft and hard
-//! iron, noise and quantisation; accelerometer and gyroscope noise, bias and quantisation.
+//! iron, noise and quantization; accelerometer and gyroscope noise, bias and quantization.
 use nalgebra::{Matrix3, Vector3};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 pub struct MagSensorParams {
     /// White noise σ per axis, µT.
     pub noise_ut: f64,
-    /// Quantisation step, µT (0 = none).
+    /// Quantization step, µT (0 = none).
     pub lsb_ut: f64,
     /// Residual hard iron per walk, σ per axis, µT.
     pub hard_iron_sd_ut: f64,
@@ -40,7 +40,7 @@ pub struct InertialSensorParams {
     pub noise: f64,
     /// Constant bias per walk, σ per axis.
     pub bias_sd: f64,
-    /// Quantisation step (0 = none).
+    /// Quantization step (0 = none).
     pub lsb: f64,
 }
 
@@ -208,7 +208,7 @@ mod tests {
     }
 
     #[test]
-    fn magnetometer_is_quantised_and_noisy_with_the_configured_sigma() {
+    fn magnetometer_is_quantized_and_noisy_with_the_configured_sigma() {
         let mut rng = SimRng::seed_from_u64(2);
         let params = SensorParams {
             mag: MagSensorParams {

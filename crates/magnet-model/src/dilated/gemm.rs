@@ -352,10 +352,18 @@ mod tests {
         portable(m, n, k, &mut d2, 12, 1, am, bm);
         for i in 0..m {
             for j in 0..n {
-                let dot: f32 = (0..k).map(|p| a[i * ars + p * acs] * b[p * brs + j * bcs]).sum();
+                let dot: f32 = (0..k)
+                    .map(|p| a[i * ars + p * acs] * b[p * brs + j * bcs])
+                    .sum();
                 let want = init[i * 12 + j] + dot;
-                assert!((d1[i * 12 + j] - want).abs() < 1e-5, "simd {what} ({i}, {j})");
-                assert!((d2[i * 12 + j] - want).abs() < 1e-5, "portable {what} ({i}, {j})");
+                assert!(
+                    (d1[i * 12 + j] - want).abs() < 1e-5,
+                    "simd {what} ({i}, {j})"
+                );
+                assert!(
+                    (d2[i * 12 + j] - want).abs() < 1e-5,
+                    "portable {what} ({i}, {j})"
+                );
             }
         }
     }

@@ -139,7 +139,7 @@ impl MagNetPlan {
     }
 
     /// Runs one window `x` (`[channels, width]`, row-major) and returns the network's
-    /// output (normalised x, y).
+    /// output (normalized x, y).
     ///
     /// # Panics
     /// If `x.len() != self.input_len()`.

@@ -1,4 +1,4 @@
-//! The resumable checkpoint of a run (`checkpoint/`: model, optimiser, best weights and
+//! The resumable checkpoint of a run (`checkpoint/`: model, optimizer, best weights and
 //! `state.json`), written after every epoch and on interruption, replaced atomically.
 use std::path::Path;
 
@@ -121,7 +121,7 @@ pub(super) fn normalizers_match(a: &Normalizer, b: &Normalizer) -> bool {
         && a.pos_std.iter().zip(&b.pos_std).all(|(p, q)| close(*p, *q))
 }
 
-/// Everything a training run carries from batch to batch: the network, the optimiser, the
+/// Everything a training run carries from batch to batch: the network, the optimizer, the
 /// counters and the best weights so far. What [`save_checkpoint`] writes and [`resume`] reads.
 pub(super) struct Progress {
     pub(super) model: Network,
@@ -160,7 +160,7 @@ pub(super) fn resume(
         (&ck.state.network != network, "network"),
         (
             !normalizers_match(&ck.state.normalizer, nz),
-            "data (normalisation statistics)",
+            "data (normalization statistics)",
         ),
     ];
     if let Some((_, what)) = differs.iter().find(|d| d.0) {

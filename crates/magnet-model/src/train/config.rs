@@ -11,7 +11,7 @@ use crate::error::{ModelError, Result};
 use crate::magnet::ConvLayer;
 use crate::network::Arch;
 
-/// Training loss on the normalised (x, y).
+/// Training loss on the normalized (x, y).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Loss {
@@ -109,7 +109,7 @@ pub struct TrainConfig {
     /// L2 penalty added to the gradient (Adam's weight decay); 0 = none.
     #[serde(default)]
     pub weight_decay: f64,
-    /// Loss on normalised positions.
+    /// Loss on normalized positions.
     #[serde(default)]
     pub loss: Loss,
     /// Epochs without validation improvement before stopping; 0 = never stop early.
@@ -118,7 +118,7 @@ pub struct TrainConfig {
     /// Learning-rate schedule.
     #[serde(default)]
     pub schedule: Schedule,
-    /// Seed of initialisation, shuffling, subsampling and training rotations.
+    /// Seed of initialization, shuffling, subsampling and training rotations.
     #[serde(default)]
     pub seed: u64,
     /// Window length and stride.

@@ -38,7 +38,7 @@ fn subsample(mut w: Vec<WindowRef>, max: Option<usize>, seed: u64) -> Vec<Window
     w
 }
 
-/// Prepared windows of one set: normalised features, refs and normalised targets.
+/// Prepared windows of one set: normalized features, refs and normalized targets.
 struct Windows {
     set: SequenceSet,
     refs: Vec<WindowRef>,
@@ -67,7 +67,7 @@ impl Windows {
     }
 }
 
-/// Sum of the Euclidean distances in metres between normalised outputs `out` (`[n, 2]` flat)
+/// Sum of the Euclidean distances in metres between normalized outputs `out` (`[n, 2]` flat)
 /// and `truth` (divide by the count for the mean).
 fn distance_sum(nz: &Normalizer, out: &[f32], truth: &[[f64; 2]]) -> f64 {
     out.chunks_exact(2)
@@ -79,9 +79,9 @@ fn distance_sum(nz: &Normalizer, out: &[f32], truth: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
-/// Normalised outputs (flat `[n, 2]`) and hidden activations (flat `[n, hidden]`, with
+/// Normalized outputs (flat `[n, 2]`) and hidden activations (flat `[n, hidden]`, with
 /// `hidden`) of `net` for `refs` of `set`, in batches of `batch`.
-fn predict_normalised_embed(
+fn predict_normalized_embed(
     net: &Network,
     set: &SequenceSet,
     refs: &[WindowRef],
@@ -123,7 +123,7 @@ fn fit_uncertainty(
     let what = run_dir.join(artifact::WEIGHTS_FILE);
     let net = artifact::network_from_bytes(network, best, &device, &what)?;
     let (out, emb, hidden) =
-        predict_normalised_embed(&net, &val.set, &val.refs, len, 256, &device)?;
+        predict_normalized_embed(&net, &val.set, &val.refs, len, 256, &device)?;
     let residual: Vec<[f64; 2]> = out
         .chunks_exact(2)
         .zip(&val.truth_m)
@@ -142,7 +142,7 @@ fn fit_uncertainty(
         &artifact::sha256_hex(best),
     )
 }
-/// What stays fixed during a run: the checked settings, the network, the normaliser.
+/// What stays fixed during a run: the checked settings, the network, the normalizer.
 struct Run<'a> {
     p: &'a ValidTrainConfig,
     pipeline: &'a Pipeline,
@@ -162,7 +162,7 @@ enum BatchesEnd {
     Interrupted,
 }
 
-/// The training loop on precomputed (raw, unnormalised) sequence sets.
+/// The training loop on precomputed (raw, unnormalized) sequence sets.
 ///
 /// `redraw(epoch)` (when given) returns a freshly rotated training set for epochs after
 /// the first; it must have the same traces and lengths.
@@ -293,7 +293,7 @@ impl Run<'_> {
         Windows::new(set, &self.nz, self.p.window, max, seed)
     }
 
-    /// A freshly initialised network and optimiser, or the checkpoint's when resuming
+    /// A freshly initialized network and optimizer, or the checkpoint's when resuming
     /// (a fresh start removes an old `metrics.jsonl`).
     fn start(&self, resolved: &TrainConfig, device: &Device) -> Result<Progress> {
         let p = self.p;
@@ -423,7 +423,7 @@ impl Run<'_> {
             None
         } else {
             let v = prog.model.valid();
-            let (out, _, _) = predict_normalised_embed(
+            let (out, _, _) = predict_normalized_embed(
                 &v,
                 &val.set,
                 &val.refs,

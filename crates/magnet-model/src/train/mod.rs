@@ -1,4 +1,4 @@
-//! Training: an explicit loop (Adam, MAE or MSE on normalised (x, y), per-epoch LR
+//! Training: an explicit loop (Adam, MAE or MSE on normalized (x, y), per-epoch LR
 //! schedule, early stopping on validation error in metres), deterministic by seed and
 //! resumable from a checkpoint written after every epoch (and on interruption).
 //!
@@ -30,7 +30,7 @@ pub use fit::fit;
 /// run directory `run_dir` (artifact, `metrics.jsonl`, `train.json`, `checkpoint/`).
 ///
 /// Features follow `pipeline`; the training rotation applies to the training traces only.
-/// The normaliser is fitted on the (rotated) training traces. `on_epoch` is called after
+/// The normalizer is fitted on the (rotated) training traces. `on_epoch` is called after
 /// every epoch; setting `stop` ends training after the current batch, with a checkpoint.
 pub fn train(
     cfg: &TrainConfig,

@@ -1,5 +1,5 @@
 //! Trajectory-level evaluation: a [`Floor`] (map, walkable area, coverage, PDR calibration)
-//! learned from training traces, every test trace localised with [`super::run`] and scored
+//! learned from training traces, every test trace localized with [`super::run`] and scored
 //! with [`trajectory_metrics`] (time to first fix, error after it, error where the training
 //! traces cover the floor), and the scores pooled into an [`EvalSummary`].
 use nalgebra::Vector3;
@@ -109,7 +109,7 @@ pub fn trajectory_metrics(
 }
 
 /// Settings of a trajectory-level evaluation ([`evaluate_traces`]): how the floor is learned
-/// from training traces and how test traces are localised and scored.
+/// from training traces and how test traces are localized and scored.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalConfig {
@@ -136,7 +136,7 @@ pub struct EvalConfig {
     pub learned_offset: bool,
     /// Smallest standard deviation of the learned offset prior, rad.
     pub min_offset_sd_rad: f64,
-    /// Tracking instead of global localisation: start at the true first position with this
+    /// Tracking instead of global localization: start at the true first position with this
     /// standard deviation, m.
     pub start_from_truth_sd_m: Option<f64>,
     /// The first this many test traces keep particle snapshots.
@@ -266,19 +266,19 @@ impl Floor {
         p
     }
 
-    /// Localises `traces[i]` for `i` in `test` from an unknown start and scores the online
+    /// Localizes `traces[i]` for `i` in `test` from an unknown start and scores the online
     /// and smoothed estimates; `progress` is called after each trace.
     ///
     /// `fixes[k]`, when given, are window predictions on `traces[test[k]]` (e.g. a CNN's,
     /// with its uncertainty) that weight the particles beside the map.
-    pub fn localise(
+    pub fn localize(
         &self,
         cfg: &EvalConfig,
         traces: &[Trace],
         features: &[TraceFeatures],
         test: &[usize],
         fixes: Option<&[Vec<WindowFix>]>,
-        mut progress: impl FnMut(&Localisation),
+        mut progress: impl FnMut(&Localization),
     ) -> Result<Evaluation> {
         check_indices(traces, features, test, "test")?;
         if let Some(f) = fixes
@@ -322,7 +322,7 @@ impl Floor {
             let smoothed = score(&output.smoothed_m)?;
             let offset_error_rad =
                 trace_offset(&steps, t).map(|(o, _, _, _)| wrap_pi(output.offset_rad - o).abs());
-            let loc = Localisation {
+            let loc = Localization {
                 trace: i,
                 output,
                 covered,
@@ -371,9 +371,9 @@ fn check_indices(
     Ok(())
 }
 
-/// One localised test trace.
+/// One localized test trace.
 #[derive(Clone, Debug)]
-pub struct Localisation {
+pub struct Localization {
     /// Index of the trace in the data.
     pub trace: usize,
     /// The filter's estimates (and snapshots, if asked for).
@@ -417,7 +417,7 @@ pub struct EvalSummary {
 
 impl EvalSummary {
     /// Pools per-trace metrics (sample-weighted means).
-    pub fn pool(mean_guess_mae_m: f64, locs: &[Localisation]) -> EvalSummary {
+    pub fn pool(mean_guess_mae_m: f64, locs: &[Localization]) -> EvalSummary {
         let pooled = |f: &dyn Fn(&TrajectoryMetrics) -> Option<(f64, usize)>, on: bool| {
             let (s, n) = locs
                 .iter()
@@ -451,31 +451,31 @@ impl EvalSummary {
     }
 }
 
-/// The test traces localised, with pooled metrics.
+/// The test traces localized, with pooled metrics.
 #[derive(Clone, Debug)]
 pub struct Evaluation {
     /// Per test trace, in the order of the test list.
-    pub traces: Vec<Localisation>,
+    pub traces: Vec<Localization>,
     /// Pooled metrics.
     pub summary: EvalSummary,
 }
 
-/// Learns the floor from the `train` traces and localises every `test` trace from an
-/// unknown start: map features, [`Floor::build`], [`Floor::localise`].
+/// Learns the floor from the `train` traces and localizes every `test` trace from an
+/// unknown start: map features, [`Floor::build`], [`Floor::localize`].
 pub fn evaluate_traces(
     cfg: &EvalConfig,
     traces: &[Trace],
     train: &[usize],
     test: &[usize],
     fixes: Option<&[Vec<WindowFix>]>,
-    progress: impl FnMut(&Localisation),
+    progress: impl FnMut(&Localization),
 ) -> Result<(Floor, Evaluation)> {
     let features = traces
         .iter()
         .map(|t| TraceFeatures::compute(&cfg.gravity, t))
         .collect::<Result<Vec<_>>>()?;
     let floor = Floor::build(cfg, traces, &features, train)?;
-    let ev = floor.localise(cfg, traces, &features, test, fixes, progress)?;
+    let ev = floor.localize(cfg, traces, &features, test, fixes, progress)?;
     Ok((floor, ev))
 }
 
@@ -506,7 +506,7 @@ mod tests {
     }
 
     #[test]
-    fn evaluate_traces_localises_simulated_walks_from_an_unknown_start() {
+    fn evaluate_traces_localizes_simulated_walks_from_an_unknown_start() {
         let mut sc = crate::synth::Preset::SimCsl.config();
         sc.walks = 14;
         sc.walk_duration_s = [120.0, 150.0];

@@ -51,7 +51,7 @@ pub struct ParticleConfig {
     pub noise: Vec<f64>,
     /// Standard deviation of the per-particle channel bias, per channel (0 = no bias state).
     pub bias_sd: Vec<f64>,
-    /// Clip of the per-channel standardised residual.
+    /// Clip of the per-channel standardized residual.
     pub robust_z: f64,
     /// Exponent of the measurement likelihood (1 = plain Bayes).
     pub likelihood_power: f64,
@@ -64,7 +64,7 @@ pub struct ParticleConfig {
     /// Smallest σ of window predictions, m.
     pub window_sigma_min_m: f64,
     /// A known start `[x, y, σ_m]` (tracking) instead of a uniform start (global
-    /// localisation); `reinit_fraction` still re-seeds uniformly.
+    /// localization); `reinit_fraction` still re-seeds uniformly.
     pub start: Option<[f64; 3]>,
     /// Keep the particle positions after every `k`-th step (steps 0, k, 2k, ...) in
     /// [`FilterOutput::snapshots`], e.g. to draw the cloud; `None` keeps none.
@@ -209,8 +209,8 @@ fn draw_offset(prior: OffsetPrior, rng: &mut Rng) -> f64 {
     }
 }
 
-/// Normalised weights from log-weights; also the effective sample size.
-fn normalise(logw: &[f64], w: &mut Vec<f64>) -> f64 {
+/// Normalized weights from log-weights; also the effective sample size.
+fn normalize(logw: &[f64], w: &mut Vec<f64>) -> f64 {
     let mx = logw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     w.clear();
     w.extend(logw.iter().map(|l| (l - mx).exp()));
@@ -509,7 +509,7 @@ pub fn run(
     let mut rng = Rng::seed_from_u64(cfg.seed);
     let mut p = Particles::draw(cfg, walkable, ch, &mut rng)?;
     let mut w = Vec::with_capacity(n);
-    normalise(&p.logw, &mut w);
+    normalize(&p.logw, &mut w);
     let (init_mean, _) = weighted_mean(&p.x, &p.y, &w);
 
     let k_steps = steps.len();
@@ -543,7 +543,7 @@ pub fn run(
         step_means(features, st, &mut meas.obs);
         meas.fixes = queue.until(st.t_s);
         p.advance(cfg, st, &meas, &mut rng);
-        ess = normalise(&p.logw, &mut w);
+        ess = normalize(&p.logw, &mut w);
         let (m, spread) = weighted_mean(&p.x, &p.y, &w);
         out.step_t_s.push(st.t_s);
         out.step_online_m.push(m);

@@ -25,7 +25,7 @@
 //! steps. Deterministic by [`ParticleConfig::seed`].
 //!
 //! **Evaluation**: [`evaluate_traces`] learns a [`Floor`] (map, walkable grid, PDR
-//! calibration) from training traces and localises and scores every test trace.
+//! calibration) from training traces and localizes and scores every test trace.
 //!
 //! The code is split by job: `filter` (settings, particle state, [`run`]), `smoother` (the
 //! genealogy smoother and the per-sample interpolation) and `evaluation` ([`Floor`],
@@ -42,7 +42,7 @@ fn bad_input(message: String) -> Error {
 }
 
 pub use evaluation::{
-    EvalConfig, EvalSummary, Evaluation, Floor, Localisation, TraceFeatures, TrajectoryMetrics,
+    EvalConfig, EvalSummary, Evaluation, Floor, Localization, TraceFeatures, TrajectoryMetrics,
     evaluate_traces, trajectory_metrics,
 };
 pub use filter::{FilterOutput, OffsetPrior, ParticleConfig, WindowFix, run};
