@@ -380,21 +380,11 @@ mod tests {
     const K4D1: [f32; 10] = [8., 14., 20., 26., 32., 38., 44., 50., 26., 9.];
 
     #[test]
-    fn burn_matches_pytorch_padding_check() {
-        check_padding(4, 2, K4D2, ConvImpl::Burn);
-        check_padding(4, 1, K4D1, ConvImpl::Burn);
-    }
-
-    #[test]
-    fn sparse_matches_pytorch_padding_check() {
-        check_padding(4, 2, K4D2, ConvImpl::Sparse);
-        check_padding(4, 1, K4D1, ConvImpl::Sparse);
-    }
-
-    #[test]
-    fn dilated_matches_pytorch_padding_check() {
-        check_padding(4, 2, K4D2, ConvImpl::Dilated);
-        check_padding(4, 1, K4D1, ConvImpl::Dilated);
+    fn every_implementation_matches_pytorch_padding_check() {
+        for imp in [ConvImpl::Burn, ConvImpl::Sparse, ConvImpl::Dilated] {
+            check_padding(4, 2, K4D2, imp);
+            check_padding(4, 1, K4D1, imp);
+        }
     }
 
     #[test]

@@ -559,39 +559,28 @@ mod tests {
         let g = backward(dims, &x, &w, &y, &probe, false, true);
         let h = 1e-2f32;
         let fd = |f: &dyn Fn(f32) -> f64| ((f(h) - f(-h)) / (2.0 * h as f64)) as f32;
-        for i in [0, 7, 20, dims.w_len() - 1] {
-            let d = fd(&|e| {
-                let mut w2 = w.clone();
-                w2[i] += e;
-                loss(&x, &w2, &bias)
-            });
-            assert!(
-                (d - g.weight[i]).abs() < 1e-3,
-                "dw[{i}]: {d} vs {}",
-                g.weight[i]
-            );
-        }
-        for i in [0, 5, 30, dims.x_len() - 1] {
-            let d = fd(&|e| {
-                let mut x2 = x.clone();
-                x2[i] += e;
-                loss(&x2, &w, &bias)
-            });
-            let gx = g.x.as_ref().unwrap()[i];
-            assert!((d - gx).abs() < 1e-3, "dx[{i}]: {d} vs {gx}");
-        }
-        for i in 0..dims.cout {
-            let d = fd(&|e| {
-                let mut b2 = bias.clone();
-                b2[i] += e;
-                loss(&x, &w, &b2)
-            });
-            assert!(
-                (d - g.bias[i]).abs() < 1e-3,
-                "db[{i}]: {d} vs {}",
-                g.bias[i]
-            );
-        }
+        // Central difference of the loss in one element of one parameter against the
+        // analytic gradient there.
+        let check = |what: &str, idx: &[usize], grad: &[f32], perturbed: &dyn Fn(usize, f32) -> f64| {
+            for &i in idx {
+                let d = fd(&|e| perturbed(i, e));
+                assert!((d - grad[i]).abs() < 1e-3, "{what}[{i}]: {d} vs {}", grad[i]);
+            }
+        };
+        let with = |v: &[f32], i: usize, e: f32| {
+            let mut v = v.to_vec();
+            v[i] += e;
+            v
+        };
+        check("dw", &[0, 7, 20, dims.w_len() - 1], &g.weight, &|i, e| {
+            loss(&x, &with(&w, i, e), &bias)
+        });
+        let gx = g.x.as_deref().unwrap();
+        check("dx", &[0, 5, 30, dims.x_len() - 1], gx, &|i, e| {
+            loss(&with(&x, i, e), &w, &bias)
+        });
+        let all: Vec<usize> = (0..dims.cout).collect();
+        check("db", &all, &g.bias, &|i, e| loss(&x, &w, &with(&bias, i, e)));
     }
 
     #[test]
