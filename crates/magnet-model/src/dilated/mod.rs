@@ -319,49 +319,9 @@ pub fn backward_with(
             }
             if let Some(dxc) = dx_chunk.as_deref_mut() {
                 let dxb = &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs];
-                for (t, tap) in taps.iter().enumerate() {
-                    gemm_acc(
-                        kernel,
-                        dims.cin,
-                        tap.len,
-                        dims.cout,
-                        &mut dxb[tap.in_start..],
-                        dims.width,
-                        1,
-                        Mat {
-                            data: &wt[t * tap_size..(t + 1) * tap_size],
-                            rs: 1,
-                            cs: dims.cin,
-                        },
-                        Mat {
-                            data: &g[tap.out_start..],
-                            rs: dims.width,
-                            cs: 1,
-                        },
-                    );
-                }
+                input_grad(kernel, &dims, &taps, &wt, &g, dxb);
             }
-            for (t, tap) in taps.iter().enumerate() {
-                gemm_acc(
-                    kernel,
-                    dims.cout,
-                    dims.cin,
-                    tap.len,
-                    &mut dwt[t * tap_size..(t + 1) * tap_size],
-                    dims.cin,
-                    1,
-                    Mat {
-                        data: &g[tap.out_start..],
-                        rs: dims.width,
-                        cs: 1,
-                    },
-                    Mat {
-                        data: &xb[tap.in_start..],
-                        rs: 1,
-                        cs: dims.width,
-                    },
-                );
-            }
+            weight_grad(kernel, &dims, &taps, &g, xb, &mut dwt);
         }
         (dwt, db)
     };
@@ -376,10 +336,92 @@ pub fn backward_with(
         _ => (0..chunks).into_par_iter().map(|c| work(c, None)).collect(),
     };
 
-    // Fixed-order sum of the chunk partials, then [tap][cout][cin] -> [cout][cin][k].
+    let (weight, bias) = sum_partials(&dims, &taps, &partials);
+    ConvGrads {
+        x: dx,
+        weight,
+        bias,
+    }
+}
+
+/// `dx[:, in] += W_tᵀ · g[:, out]` for every tap, over each tap's exact range (`wt` is the
+/// tap-major weight `[tap][cout][cin]`, `g` the output gradient of one sample).
+fn input_grad(
+    kernel: GemmKernel,
+    dims: &ConvDims,
+    taps: &[Tap],
+    wt: &[f32],
+    g: &[f32],
+    dxb: &mut [f32],
+) {
+    let tap_size = dims.cout * dims.cin;
+    for (t, tap) in taps.iter().enumerate() {
+        gemm_acc(
+            kernel,
+            dims.cin,
+            tap.len,
+            dims.cout,
+            &mut dxb[tap.in_start..],
+            dims.width,
+            1,
+            Mat {
+                data: &wt[t * tap_size..(t + 1) * tap_size],
+                rs: 1,
+                cs: dims.cin,
+            },
+            Mat {
+                data: &g[tap.out_start..],
+                rs: dims.width,
+                cs: 1,
+            },
+        );
+    }
+}
+
+/// `dW_t += g[:, out] · x[:, in]ᵀ` for every tap (tap-major `dwt`), one sample.
+fn weight_grad(
+    kernel: GemmKernel,
+    dims: &ConvDims,
+    taps: &[Tap],
+    g: &[f32],
+    xb: &[f32],
+    dwt: &mut [f32],
+) {
+    let tap_size = dims.cout * dims.cin;
+    for (t, tap) in taps.iter().enumerate() {
+        gemm_acc(
+            kernel,
+            dims.cout,
+            dims.cin,
+            tap.len,
+            &mut dwt[t * tap_size..(t + 1) * tap_size],
+            dims.cin,
+            1,
+            Mat {
+                data: &g[tap.out_start..],
+                rs: dims.width,
+                cs: 1,
+            },
+            Mat {
+                data: &xb[tap.in_start..],
+                rs: 1,
+                cs: dims.width,
+            },
+        );
+    }
+}
+
+/// Fixed-order sum of the chunks' (tap-major dW, db), then [tap][cout][cin] -> [cout][cin][k]:
+/// the same result on any number of threads.
+fn sum_partials(
+    dims: &ConvDims,
+    taps: &[Tap],
+    partials: &[(Vec<f32>, Vec<f32>)],
+) -> (Vec<f32>, Vec<f32>) {
+    let tap_size = dims.cout * dims.cin;
     let mut dwt = vec![0.0f32; taps.len() * tap_size];
     let mut bias = vec![0.0f32; dims.cout];
-    for (pw, pb) in &partials {
+    for (pw, pb) in partials {
         for (a, v) in dwt.iter_mut().zip(pw) {
             *a += v;
         }
@@ -393,11 +435,7 @@ pub fn backward_with(
             weight[i * dims.kernel + tap.index] = v;
         }
     }
-    ConvGrads {
-        x: dx,
-        weight,
-        bias,
-    }
+    (weight, bias)
 }
 
 #[cfg(test)]
@@ -561,12 +599,17 @@ mod tests {
         let fd = |f: &dyn Fn(f32) -> f64| ((f(h) - f(-h)) / (2.0 * h as f64)) as f32;
         // Central difference of the loss in one element of one parameter against the
         // analytic gradient there.
-        let check = |what: &str, idx: &[usize], grad: &[f32], perturbed: &dyn Fn(usize, f32) -> f64| {
-            for &i in idx {
-                let d = fd(&|e| perturbed(i, e));
-                assert!((d - grad[i]).abs() < 1e-3, "{what}[{i}]: {d} vs {}", grad[i]);
-            }
-        };
+        let check =
+            |what: &str, idx: &[usize], grad: &[f32], perturbed: &dyn Fn(usize, f32) -> f64| {
+                for &i in idx {
+                    let d = fd(&|e| perturbed(i, e));
+                    assert!(
+                        (d - grad[i]).abs() < 1e-3,
+                        "{what}[{i}]: {d} vs {}",
+                        grad[i]
+                    );
+                }
+            };
         let with = |v: &[f32], i: usize, e: f32| {
             let mut v = v.to_vec();
             v[i] += e;
@@ -580,7 +623,9 @@ mod tests {
             loss(&with(&x, i, e), &w, &bias)
         });
         let all: Vec<usize> = (0..dims.cout).collect();
-        check("db", &all, &g.bias, &|i, e| loss(&x, &w, &with(&bias, i, e)));
+        check("db", &all, &g.bias, &|i, e| {
+            loss(&x, &w, &with(&bias, i, e))
+        });
     }
 
     #[test]
