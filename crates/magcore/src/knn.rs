@@ -285,6 +285,20 @@ mod tests {
         set
     }
 
+    /// The two walks, the windows of walk 1 every `test_stride`, and k-NN (`k`, 10 cells per
+    /// window) fitted on every window of walk 0; windows of `len` samples.
+    fn fitted(
+        len: usize,
+        test_stride: usize,
+        k: usize,
+    ) -> (SequenceSet, Vec<WindowRef>, Vec<WindowRef>, KnnFingerprint) {
+        let set = walks();
+        let train = windows(&set, 0, len, 1);
+        let test = windows(&set, 1, len, test_stride);
+        let knn = KnnFingerprint::fit(&set, &train, len, k, 10).unwrap();
+        (set, train, test, knn)
+    }
+
     /// The windows of `len` samples every `stride` of walk `trace`.
     fn windows(set: &SequenceSet, trace: usize, len: usize, stride: usize) -> Vec<WindowRef> {
         set.windows(WindowConfig { len, stride }, Some(&[trace]))
@@ -292,10 +306,7 @@ mod tests {
 
     #[test]
     fn knn_recovers_positions_when_features_are_unique() {
-        let set = walks();
-        let train = windows(&set, 0, 100, 1);
-        let test = windows(&set, 1, 100, 7);
-        let knn = KnnFingerprint::fit(&set, &train, 100, 2, 10).unwrap();
+        let (set, _, test, knn) = fitted(100, 7, 2);
         assert_eq!(knn.dim(), 20);
         let pred = knn.predict(&set, &test).unwrap();
         let stats = crate::metrics::ErrorStats::compute(&pred, &set.targets(&test)).unwrap();
@@ -352,10 +363,7 @@ mod tests {
     #[test]
     #[ignore]
     fn knn_throughput() {
-        let set = walks();
-        let train = windows(&set, 0, 200, 1);
-        let test = windows(&set, 1, 200, 1);
-        let knn = KnnFingerprint::fit(&set, &train, 200, 5, 10).unwrap();
+        let (set, train, test, knn) = fitted(200, 1, 5);
         let t0 = std::time::Instant::now();
         let _ = knn.predict(&set, &test).unwrap();
         let s = t0.elapsed().as_secs_f64();

@@ -1,6 +1,6 @@
 //! Second-order Butterworth low-pass of the accelerometer (bilinear transform, one biquad).
 //!
-//! [`CausalButterworth`] is the streaming (on-device) form; [`up_zero_phase`] is the offline
+//! [`CausalButterworth`] is the streaming (on-device) form; [`up`] is the offline
 //! forward-backward form (filtfilt-like, no lag, squared magnitude response).
 use nalgebra::Vector3;
 
@@ -163,37 +163,26 @@ fn forward(c: &Biquad, acc_ms2: &[Vector3<f64>], init_len: usize) -> Vec<Vector3
     out
 }
 
-/// Low-passes `acc` causally (state initialized at the steady state of the mean of the
-/// first filter time constant of samples) and returns unit up-vectors.
-pub fn up_causal(
+/// Low-passes `acc` and returns unit up-vectors. Causal (`zero_phase = false`): one forward
+/// pass, the state initialized at the steady state of the mean of the first filter time
+/// constant of samples. Zero-phase: then a backward pass over its output with the state
+/// initialized at the steady state of the mean of its last samples; the magnitude response
+/// is squared (−6 dB at the cutoff) and there is no lag.
+pub fn up(
     acc_ms2: &[Vector3<f64>],
     cutoff_hz: f64,
     rate_hz: f64,
-) -> Result<Vec<Vector3<f64>>> {
-    let c = Biquad::lowpass(cutoff_hz, rate_hz)?;
-    let mut out = forward(&c, acc_ms2, init_len(cutoff_hz, rate_hz, acc_ms2.len()));
-    normalize_all(&mut out)?;
-    Ok(out)
-}
-
-/// Zero-phase low-pass: forward pass as [`up_causal`], then a backward pass over its output
-/// with the state initialized at the steady state of the mean of its last samples. The
-/// magnitude response is squared (−6 dB at the cutoff) and there is no lag.
-pub fn up_zero_phase(
-    acc_ms2: &[Vector3<f64>],
-    cutoff_hz: f64,
-    rate_hz: f64,
+    zero_phase: bool,
 ) -> Result<Vec<Vector3<f64>>> {
     let c = Biquad::lowpass(cutoff_hz, rate_hz)?;
     let n = acc_ms2.len();
     let m = init_len(cutoff_hz, rate_hz, n);
     let mut out = forward(&c, acc_ms2, m);
-    if n == 0 {
-        return Ok(out);
-    }
-    let mut s = State::steady(&c, mean(&out[n - m..]));
-    for y in out.iter_mut().rev() {
-        *y = s.step(&c, *y);
+    if zero_phase && n > 0 {
+        let mut s = State::steady(&c, mean(&out[n - m..]));
+        for y in out.iter_mut().rev() {
+            *y = s.step(&c, *y);
+        }
     }
     normalize_all(&mut out)?;
     Ok(out)
@@ -208,8 +197,8 @@ mod tests {
         let acc = vec![Vector3::new(1.0, -2.0, 9.0); 300];
         let want = acc[0].normalize();
         for up in [
-            up_causal(&acc, 0.5, 50.0).unwrap(),
-            up_zero_phase(&acc, 0.5, 50.0).unwrap(),
+            up(&acc, 0.5, 50.0, false).unwrap(),
+            up(&acc, 0.5, 50.0, true).unwrap(),
         ] {
             assert!(up.iter().all(|u| (u - want).norm() < 1e-12));
         }
@@ -242,7 +231,7 @@ mod tests {
                 )
             })
             .collect();
-        let up = up_causal(&acc, 0.5, fs).unwrap();
+        let up = up(&acc, 0.5, fs, false).unwrap();
         let max_tilt = up[500..].iter().map(|u| u.x.abs()).fold(0.0, f64::max);
         // 5 Hz is 10x the cutoff: 2nd order gives 1/100 of 3 m/s² = 0.03 m/s².
         assert!(max_tilt < 0.04 / 9.81, "{max_tilt}");
@@ -263,7 +252,7 @@ mod tests {
         let acc: Vec<_> = (0..500)
             .map(|i| Vector3::new(if i % 2 == 0 { 1.0 } else { -1.0 }, 0.0, 9.81))
             .collect();
-        let up = up_causal(&acc, 24.9, 50.0).unwrap();
+        let up = up(&acc, 24.9, 50.0, false).unwrap();
         assert!(
             up.iter()
                 .all(|u| u.iter().all(|x| x.is_finite()) && (u.norm() - 1.0).abs() < 1e-12)

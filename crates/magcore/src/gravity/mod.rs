@@ -83,12 +83,8 @@ pub fn estimate_up_from(
     match *cfg {
         GravityConfig::Butterworth {
             cutoff_hz,
-            zero_phase: true,
-        } => butterworth::up_zero_phase(acc_ms2, cutoff_hz, rate_hz),
-        GravityConfig::Butterworth {
-            cutoff_hz,
-            zero_phase: false,
-        } => butterworth::up_causal(acc_ms2, cutoff_hz, rate_hz),
+            zero_phase,
+        } => butterworth::up(acc_ms2, cutoff_hz, rate_hz, zero_phase),
         GravityConfig::Madgwick { beta } => match gyro_rads {
             Some(g) => madgwick::up_imu(acc_ms2, g, rate_hz, beta),
             None => Err(Error::data(
