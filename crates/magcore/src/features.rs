@@ -252,16 +252,31 @@ pub fn decimate(
     ))
 }
 
+/// One sample as a phone's sensors deliver it, sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    /// Time, s.
+    pub t_s: f64,
+    /// Magnetometer, µT.
+    pub mag_ut: [f64; 3],
+    /// Accelerometer (specific force, gravity included), m/s².
+    pub acc_ms2: [f64; 3],
+    /// Gyroscope, rad/s (needed when the gravity estimator is Madgwick).
+    pub gyro_rads: Option<[f64; 3]>,
+}
+
 /// Features one sample at a time, as a phone delivers them: causal gravity
 /// ([`StreamGravity`]), the kernel of [`compute`], then the decimation of [`decimate`].
 ///
 /// ```
-/// use magcore::features::{FeatureSet, StreamFeatures};
+/// use magcore::features::{FeatureSet, ImuSample, StreamFeatures};
 /// use magcore::gravity::GravityConfig;
 /// let mut s = StreamFeatures::new(FeatureSet::Inv, &GravityConfig::default(), 50.0, 2).unwrap();
 /// let mut out = [0f32; 2];
-/// let first = s.push(0.00, [0.0, 20.0, -49.0], [0.0, 0.0, 9.81], None, &mut out).unwrap();
-/// let second = s.push(0.02, [0.0, 20.0, -49.0], [0.0, 0.0, 9.81], None, &mut out).unwrap();
+/// let mut sample = ImuSample { t_s: 0.0, mag_ut: [0.0, 20.0, -49.0], acc_ms2: [0.0, 0.0, 9.81], gyro_rads: None };
+/// let first = s.push(&sample, &mut out).unwrap();
+/// sample.t_s = 0.02;
+/// let second = s.push(&sample, &mut out).unwrap();
 /// assert!(!first && second); // one decimated sample per two inputs
 /// assert!((out[1] + 49.0).abs() < 1e-3);
 /// ```
@@ -299,23 +314,15 @@ impl StreamFeatures {
         self.set.channels()
     }
 
-    /// Feeds one sample (time s, magnetometer µT, accelerometer m/s², gyroscope rad/s when
-    /// the gravity estimator is Madgwick), sensor frame. Returns true when a (decimated)
-    /// feature sample is complete; it is then in `out[..channels]`.
-    pub fn push(
-        &mut self,
-        t_s: f64,
-        mag_ut: [f64; 3],
-        acc_ms2: [f64; 3],
-        gyro_rads: Option<[f64; 3]>,
-        out: &mut [f32],
-    ) -> Result<bool> {
+    /// Feeds one sample. Returns true when a (decimated) feature sample is complete; it is
+    /// then in `out[..channels]`.
+    pub fn push(&mut self, s: &ImuSample, out: &mut [f32]) -> Result<bool> {
         let up = match &mut self.gravity {
-            Some(g) => Some(g.push(t_s, acc_ms2.into(), gyro_rads.map(Into::into))?),
+            Some(g) => Some(g.push(s.t_s, s.acc_ms2.into(), s.gyro_rads.map(Into::into))?),
             None => None,
         };
         let c = self.set.channels();
-        sample_into(self.set, &mag_ut.into(), up.as_ref(), &mut self.sample);
+        sample_into(self.set, &s.mag_ut.into(), up.as_ref(), &mut self.sample);
         Ok(self.block.push(&self.sample[..c], &mut out[..c]))
     }
 }

@@ -373,7 +373,15 @@ mod tests {
             for i in 0..t.len() {
                 let (m, a) = (t.mag_ut[i], t.acc_ms2[i]);
                 if stream
-                    .push(t.t_s[i], m.into(), a.into(), None, &mut out)
+                    .push(
+                        &features::ImuSample {
+                            t_s: t.t_s[i],
+                            mag_ut: m.into(),
+                            acc_ms2: a.into(),
+                            gyro_rads: None,
+                        },
+                        &mut out,
+                    )
                     .unwrap()
                 {
                     for (c, &got) in out.iter().enumerate().take(set.channels()) {

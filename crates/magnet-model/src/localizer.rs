@@ -5,7 +5,7 @@ use std::path::Path;
 
 use burn::prelude::*;
 use magcore::features::FeatureSet;
-use magcore::features::StreamFeatures;
+use magcore::features::{ImuSample, StreamFeatures};
 use magcore::normalize::Normalizer;
 use magcore::pipeline::Pipeline;
 use magcore::rotation::RotationSpec;
@@ -427,20 +427,14 @@ impl StreamLocator {
         })
     }
 
-    /// Feeds one sample (time s, magnetometer µT, accelerometer m/s², gyroscope rad/s
-    /// when the pipeline uses Madgwick), sensor frame. Returns `(t_s, position)` when a
-    /// position is due.
-    pub fn push(
-        &mut self,
-        t_s: f64,
-        mag_ut: [f64; 3],
-        acc_ms2: [f64; 3],
-        gyro_rads: Option<[f64; 3]>,
-    ) -> Result<Option<(f64, [f64; 2])>> {
+    /// Feeds one sample (the gyroscope is needed when the pipeline uses Madgwick).
+    /// Returns `(t_s, position)` when a position is due.
+    pub fn push(&mut self, sample: &ImuSample) -> Result<Option<(f64, [f64; 2])>> {
+        let t_s = sample.t_s;
         self.since_last += 1;
         let complete = self
             .features
-            .push(t_s, mag_ut, acc_ms2, gyro_rads, &mut self.sample)
+            .push(sample, &mut self.sample)
             .map_err(|e| match e {
                 magcore::Error::Data { message, .. } => ModelError::Input(message),
                 other => other.into(),
@@ -642,7 +636,13 @@ mod tests {
         (0..t.len())
             .filter_map(|i| {
                 let (m, a) = (v(t.mag_ut[i].as_slice()), v(t.acc_ms2[i].as_slice()));
-                s.push(t.t_s[i], m, a, None).unwrap()
+                let sample = ImuSample {
+                    t_s: t.t_s[i],
+                    mag_ut: m,
+                    acc_ms2: a,
+                    gyro_rads: None,
+                };
+                s.push(&sample).unwrap()
             })
             .collect()
     }

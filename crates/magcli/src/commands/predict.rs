@@ -93,7 +93,12 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
         }
         let gyro = (v.len() == 10).then(|| [v[7], v[8], v[9]]);
         let t0 = Instant::now();
-        let r = s.push(v[0], [v[1], v[2], v[3]], [v[4], v[5], v[6]], gyro)?;
+        let r = s.push(&magcore::features::ImuSample {
+            t_s: v[0],
+            mag_ut: [v[1], v[2], v[3]],
+            acc_ms2: [v[4], v[5], v[6]],
+            gyro_rads: gyro,
+        })?;
         busy += t0.elapsed().as_secs_f64();
         samples += 1;
         if let Some((t, p)) = r {
