@@ -5,17 +5,13 @@
 //! system font, which the ab_glyph-only plotters of this workspace lack).
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use magnet_model::dilated::{ConvDims, backward, forward};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
 
+/// `n` values uniform in [-0.5, 0.5), seeded (the same inputs every run).
 fn values(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed | 1;
-    (0..n)
-        .map(|_| {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (s >> 40) as f32 / (1u64 << 24) as f32 - 0.5
-        })
-        .collect()
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    (0..n).map(|_| rng.random_range(-0.5f32..0.5)).collect()
 }
 
 fn benches(c: &mut Criterion) {

@@ -395,7 +395,8 @@ pub struct StreamLocator {
     every: usize,
     channels: Vec<VecDeque<f32>>,
     since_last: usize,
-    sample: Vec<f32>,
+    /// The latest (decimated) feature sample.
+    features_out: Vec<f32>,
     buf: Vec<f32>,
     /// One-window workspace (MagNet with the dilated kernel): no allocation per position.
     plan: Option<crate::dilated::plan::MagNetPlan>,
@@ -421,7 +422,7 @@ impl StreamLocator {
             every,
             channels: vec![VecDeque::with_capacity(w + 1); loc.channels()],
             since_last: 0,
-            sample: vec![0.0; loc.channels()],
+            features_out: vec![0.0; loc.channels()],
             buf: Vec::with_capacity(w * loc.channels()),
             plan: loc.plan(),
         })
@@ -434,7 +435,7 @@ impl StreamLocator {
         self.since_last += 1;
         let complete = self
             .features
-            .push(sample, &mut self.sample)
+            .push(sample, &mut self.features_out)
             .map_err(|e| match e {
                 magcore::Error::Data { message, .. } => ModelError::Input(message),
                 other => other.into(),
@@ -443,7 +444,7 @@ impl StreamLocator {
             return Ok(None);
         }
         let w = self.loc.window().len;
-        for (ch, v) in self.channels.iter_mut().zip(&self.sample) {
+        for (ch, v) in self.channels.iter_mut().zip(&self.features_out) {
             if ch.len() == w {
                 ch.pop_front();
             }

@@ -10,6 +10,13 @@ use crate::magnet::ConvLayer;
 use crate::network::{Arch, Network};
 use crate::train::TrainConfig;
 
+/// `n` values uniform in [-0.5, 0.5), from `Pcg64Mcg` seeded with `seed` (exact, portable
+/// test inputs: never flex's process-wide RNG).
+pub fn uniform(n: usize, seed: u64) -> Vec<f32> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    (0..n).map(|_| rng.random_range(-0.5f32..0.5)).collect()
+}
+
 /// `n` traces of `len` samples, each standing still at a random (x, y) in [0, 20]² m, with
 /// 2 feature channels encoding the position (x/10, y/10) plus noise.
 pub fn toy_set(n: usize, len: usize, seed: u64) -> SequenceSet {

@@ -318,24 +318,15 @@ pub fn fma_peak_gflops(threads: usize, seconds: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn lcg(n: usize, seed: u32) -> Vec<f32> {
-        let mut s = seed;
-        (0..n)
-            .map(|_| {
-                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-            })
-            .collect()
-    }
+    use crate::testutil::uniform;
 
     /// Runs both kernels on `dst += A·B` (7×5 by 5×11, `dst` rows strided by 12) with the
     /// given (row, column) strides and checks each element against the definition.
     fn check_both(a_strides: (usize, usize), b_strides: (usize, usize), what: &str) {
         let (m, n, k) = (7, 11, 5);
-        let a = lcg(9 * 5 + 7, 1);
-        let b = lcg(13 * 5, 2);
-        let init = lcg(12 * 7, 3);
+        let a = uniform(9 * 5 + 7, 1);
+        let b = uniform(13 * 5, 2);
+        let init = uniform(12 * 7, 3);
         let ((ars, acs), (brs, bcs)) = (a_strides, b_strides);
         let am = Mat {
             data: &a,

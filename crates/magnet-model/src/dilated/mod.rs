@@ -441,28 +441,17 @@ fn sum_partials(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testutil::uniform;
 
     /// Input, weight, bias and an output-shaped probe (or output gradient) of `dims`,
-    /// drawn from `lcg` with seeds `seed..seed + 4`.
+    /// drawn from `uniform` with seeds `seed..seed + 4`.
     fn problem(dims: ConvDims, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
         (
-            lcg(dims.x_len(), seed),
-            lcg(dims.w_len(), seed + 1),
-            lcg(dims.cout, seed + 2),
-            lcg(dims.y_len(), seed + 3),
+            uniform(dims.x_len(), seed),
+            uniform(dims.w_len(), seed + 1),
+            uniform(dims.cout, seed + 2),
+            uniform(dims.y_len(), seed + 3),
         )
-    }
-
-    fn lcg(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                (s >> 40) as f32 / (1u64 << 24) as f32 - 0.5
-            })
-            .collect()
     }
 
     /// Direct definition: y[b, o, t] = bias[o] + Σ_{i, j} w[o, i, j] · x[b, i, t + j·d − left].
@@ -528,9 +517,9 @@ mod tests {
                 kernel,
                 dilation,
             };
-            let x = lcg(dims.x_len(), 1);
-            let w = lcg(dims.w_len(), 2);
-            let bias = lcg(cout, 3);
+            let x = uniform(dims.x_len(), 1);
+            let w = uniform(dims.w_len(), 2);
+            let bias = uniform(cout, 3);
             for relu in [false, true] {
                 let mut y = vec![f32::NAN; dims.y_len()];
                 forward(dims, &x, &w, &bias, relu, &mut y);

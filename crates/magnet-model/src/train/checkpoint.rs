@@ -85,27 +85,6 @@ pub(super) fn checkpoint_read(run_dir: &Path) -> Result<Option<Checkpoint>> {
     }))
 }
 
-pub(super) fn save_checkpoint(
-    run_dir: &Path,
-    st: &CheckpointState,
-    model: &Network,
-    optim: &ModuleOptimizer,
-    best: &Option<Vec<u8>>,
-) -> Result<()> {
-    let ck_path = run_dir.join(CHECKPOINT_DIR);
-    let optim = optim
-        .into_bytes()
-        .map_err(|e| ModelError::record(ck_path.join("optim.bpk"), e))?
-        .to_vec();
-    let ck = Checkpoint {
-        state: st.clone(),
-        model: artifact::weights_bytes(model)?,
-        optim,
-        best: best.clone(),
-    };
-    checkpoint_write(run_dir, &ck)
-}
-
 /// Equal up to JSON float round-off (serde_json's default parser may be one ulp off).
 pub(super) fn normalizers_match(a: &Normalizer, b: &Normalizer) -> bool {
     let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
@@ -122,7 +101,7 @@ pub(super) fn normalizers_match(a: &Normalizer, b: &Normalizer) -> bool {
 }
 
 /// Everything a training run carries from batch to batch: the network, the optimizer, the
-/// counters and the best weights so far. What [`save_checkpoint`] writes and [`resume`] reads.
+/// counters and the best weights so far. What [`Progress::save`] writes and [`resume`] reads.
 pub(super) struct Progress {
     pub(super) model: Network,
     pub(super) optim: ModuleOptimizer,
@@ -133,7 +112,19 @@ pub(super) struct Progress {
 impl Progress {
     /// Writes the checkpoint of this progress into `run_dir`.
     pub(super) fn save(&self, run_dir: &Path) -> Result<()> {
-        save_checkpoint(run_dir, &self.st, &self.model, &self.optim, &self.best)
+        let ck_path = run_dir.join(CHECKPOINT_DIR);
+        let optim = self
+            .optim
+            .into_bytes()
+            .map_err(|e| ModelError::record(ck_path.join("optim.bpk"), e))?
+            .to_vec();
+        let ck = Checkpoint {
+            state: self.st.clone(),
+            model: artifact::weights_bytes(&self.model)?,
+            optim,
+            best: self.best.clone(),
+        };
+        checkpoint_write(run_dir, &ck)
     }
 }
 
