@@ -212,6 +212,11 @@ pub struct TrainArgs {
     /// Redraw random training rotations every epoch (augmentation) instead of once.
     #[arg(long)]
     pub redraw_rotation: bool,
+    /// Augment the training windows, drawn anew every epoch: none, or comma-separated
+    /// stretch=S (time stretch up to 1+S), offset=UT (per-window channel offset, µT s.d.),
+    /// gain=G (per-window channel gain s.d.), e.g. stretch=0.15,offset=1.5 [default: none].
+    #[arg(long, value_name = "SPEC")]
+    pub augment: Option<String>,
     /// TOML experiment file; flags given here override it.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,

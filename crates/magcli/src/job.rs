@@ -191,6 +191,7 @@ fn resolve_train(f: &ExperimentFile) -> Result<TrainConfig> {
         f.train_rotation.as_deref().unwrap_or("none"),
     )?;
     t.rotation_redraw = f.redraw_rotation.unwrap_or(false);
+    t.augment = parse("--augment", f.augment.as_deref().unwrap_or("none"))?;
     t.max_train_windows = f.max_train_windows;
     t.check().map_err(|e| usage(e.to_string()))?;
     Ok(t)

@@ -59,6 +59,8 @@ pub struct ExperimentFile {
     pub train_rotation: Option<String>,
     /// Redraw random training rotations every epoch.
     pub redraw_rotation: Option<bool>,
+    /// Training-window augmentation spec (none, or stretch=S,offset=UT,gain=G).
+    pub augment: Option<String>,
     /// Window length in samples.
     pub window: Option<usize>,
     /// Training window stride.
@@ -143,6 +145,7 @@ impl ExperimentFile {
             seed: self.seed.or(file.seed),
             train_rotation: self.train_rotation.or(file.train_rotation),
             redraw_rotation: self.redraw_rotation.or(file.redraw_rotation),
+            augment: self.augment.or(file.augment),
             window: self.window.or(file.window),
             stride: self.stride.or(file.stride),
             decimate: self.decimate.or(file.decimate),

@@ -51,6 +51,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod augment;
 pub mod cache;
 pub mod durable;
 pub mod error;

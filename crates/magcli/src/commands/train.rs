@@ -37,6 +37,7 @@ fn overrides(a: &TrainArgs) -> TrainOverrides {
             val_rotation: a.val_rotation.clone(),
             train_rotation: a.train_rotation.clone(),
             redraw_rotation: a.redraw_rotation.then_some(true),
+            augment: a.augment.clone(),
             seed: a.seed,
             batch_size: a.batch_size,
             lr: a.lr,

@@ -63,6 +63,19 @@ fn bad_rotation_spec_is_exit_2() {
 }
 
 #[test]
+fn bad_augment_spec_is_exit_2_naming_the_key() {
+    let cfg = tiny_config(shared_dir());
+    let cfg = cfg.to_str().unwrap();
+    for (spec, says) in [
+        ("speed=2", "stretch, offset, gain"),
+        ("stretch=0.9", "stretch"),
+    ] {
+        let args = ["--features", "inv", "--augment", spec, "--config", cfg];
+        train_usage_error(&args, &[says]);
+    }
+}
+
+#[test]
 fn magpie_building_without_data_explains_itself() {
     usage_error(
         &["info", "--building", "csl"],

@@ -2,6 +2,7 @@
 //! loss and learning-rate schedule, and what a run reports ([`EpochReport`], [`TrainOutcome`]).
 use std::path::PathBuf;
 
+use magcore::augment::Augment;
 use magcore::rotation::RotationSpec;
 use magcore::window::WindowConfig;
 use serde::{Deserialize, Serialize};
@@ -144,6 +145,10 @@ pub struct TrainConfig {
     /// false: the rotation is drawn once (the paper's protocol); true: redrawn every epoch.
     #[serde(default)]
     pub rotation_redraw: bool,
+    /// Augmentation of the training windows (time stretch, offset, gain), drawn anew every
+    /// epoch; none by default (and then left out of the serialized config).
+    #[serde(default, skip_serializing_if = "Augment::is_none")]
+    pub augment: Augment,
     /// Random subset of at most this many training windows (fixed for the run).
     #[serde(default)]
     pub max_train_windows: Option<usize>,
@@ -177,6 +182,7 @@ impl TrainConfig {
             train_rotation: RotationSpec::None,
             val_rotation: ValRotation::None,
             rotation_redraw: false,
+            augment: Augment::default(),
             max_train_windows: None,
             max_val_windows: None,
             conv_impl: ConvImpl::default(),
@@ -226,6 +232,7 @@ impl TrainConfig {
             ));
         }
         self.window.check()?;
+        self.augment.check().map_err(|e| err("augment", e))?;
         self.train_rotation
             .check()
             .map_err(|e| err("train_rotation", e.to_string()))?;

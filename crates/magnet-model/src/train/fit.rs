@@ -26,6 +26,9 @@ use crate::network::{Network, NetworkConfig};
 use crate::uncertainty::{HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 
 /// Random subset of at most `max` windows, in their original order.
+/// Mixes the batch index into the augmentation stream's seed.
+const AUGMENT_SALT: u64 = 0xD1B5_4A32_D192_ED03;
+
 fn subsample(mut w: Vec<WindowRef>, max: Option<usize>, seed: u64) -> Vec<WindowRef> {
     if let Some(max) = max
         && w.len() > max
@@ -391,7 +394,17 @@ impl Run<'_> {
                 batch_truth.push(train.truth_m[i]);
                 tgt.extend_from_slice(&train.targets[i]);
             }
-            train.set.fill_inputs(&batch_refs, len, &mut buf);
+            if p.augment.is_none() {
+                train.set.fill_inputs(&batch_refs, len, &mut buf);
+            } else {
+                // one stream per (seed, epoch, batch): a resumed epoch draws what it would have
+                let mut rng = Pcg64Mcg::seed_from_u64(
+                    epoch_seed(p.seed, prog.st.epoch as u64)
+                        ^ (b as u64 + 1).wrapping_mul(AUGMENT_SALT),
+                );
+                p.augment
+                    .fill(&train.set, &self.nz, &batch_refs, len, &mut rng, &mut buf);
+            }
             let n = idx.len();
             let x = Tensor::<3>::from_data(TensorData::new(buf.clone(), [n, c, len]), device);
             let y = Tensor::<2>::from_data(TensorData::new(tgt.clone(), [n, 2]), device);

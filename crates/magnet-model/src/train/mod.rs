@@ -208,6 +208,32 @@ mod tests {
     }
 
     #[test]
+    fn augmented_run_resumed_equals_uninterrupted_and_differs_from_plain() {
+        let (a, b, c) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
+        let mut cfg = tiny();
+        cfg.patience = 0;
+        run(&cfg, c.path(), &AtomicBool::new(false));
+        cfg.augment = "stretch=0.2,offset=1,gain=0.05".parse().unwrap();
+        run(&cfg, a.path(), &AtomicBool::new(false));
+        let cut = run(&cfg, b.path(), &AtomicBool::new(true));
+        assert!(cut.interrupted);
+        cfg.resume = true;
+        run(&cfg, b.path(), &AtomicBool::new(false));
+        let (la, _) = same_weights(a.path(), b.path());
+        assert_ne!(
+            params_of(la.network()),
+            params_of(Localizer::load(c.path()).unwrap().network()),
+            "augmentation changed nothing"
+        );
+        let t: TrainConfig = read_json(&a.path().join("train.json")).unwrap();
+        assert_eq!(t.augment, cfg.augment);
+    }
+
+    #[test]
     fn resume_with_a_different_config_is_refused() {
         let d = tempfile::tempdir().unwrap();
         let mut cfg = tiny();
