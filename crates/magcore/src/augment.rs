@@ -121,13 +121,12 @@ impl Augment {
                 let (mean, sd) = (nz.feat_mean[ch] as f64, nz.feat_std[ch] as f64);
                 let z_offset: f64 = StandardNormal.sample(rng);
                 let z_gain: f64 = StandardNormal.sample(rng);
-                let offset = self.offset_ut * z_offset;
                 let gain = 1.0 + self.gain * z_gain;
+                // µT' = µT·gain + offset, in normalized units: v' = v·gain + shift
+                let shift = (mean * (gain - 1.0) + self.offset_ut * z_offset) / sd;
                 for k in 0..len {
                     let v = sample_at(x, r.end as f64 - (len - 1 - k) as f64 * rate);
-                    // normalized -> µT, augment, -> normalized
-                    let ut = (v * sd + mean) * gain + offset;
-                    out.push(((ut - mean) / sd) as f32);
+                    out.push((v * gain + shift) as f32);
                 }
             }
         }

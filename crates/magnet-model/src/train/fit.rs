@@ -25,10 +25,10 @@ use crate::error::{ModelError, Result};
 use crate::network::{Network, NetworkConfig};
 use crate::uncertainty::{HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 
-/// Random subset of at most `max` windows, in their original order.
 /// Mixes the batch index into the augmentation stream's seed.
 const AUGMENT_SALT: u64 = 0xD1B5_4A32_D192_ED03;
 
+/// Random subset of at most `max` windows, in their original order.
 fn subsample(mut w: Vec<WindowRef>, max: Option<usize>, seed: u64) -> Vec<WindowRef> {
     if let Some(max) = max
         && w.len() > max
