@@ -191,19 +191,24 @@ impl TrainConfig {
     }
 
     /// Whether early stopping ends the run after `epochs_done` epochs, the last
-    /// `bad_epochs` of them without a new best: `patience` flat epochs, and never before
-    /// `min_epochs`.
+    /// `bad_epochs` of them without a new best: `patience` flat epochs, never before
+    /// `min_epochs`, and only before the maximum `epochs` (patience running out at the last
+    /// epoch is a full run, not an early stop).
     ///
     /// ```
     /// use magnet_model::{Arch, train::TrainConfig};
     /// let mut cfg = TrainConfig::new(Arch::S);
-    /// (cfg.patience, cfg.min_epochs) = (3, 10);
+    /// (cfg.patience, cfg.min_epochs, cfg.epochs) = (3, 10, 60);
     /// assert!(!cfg.stops_early(3, 8)); // flat long enough, but before the minimum
     /// assert!(cfg.stops_early(3, 10));
     /// assert!(!cfg.stops_early(2, 30));
+    /// assert!(!cfg.stops_early(3, 60)); // the last epoch: the run ends anyway
     /// ```
     pub fn stops_early(&self, bad_epochs: usize, epochs_done: usize) -> bool {
-        self.patience > 0 && bad_epochs >= self.patience && epochs_done >= self.min_epochs
+        self.patience > 0
+            && bad_epochs >= self.patience
+            && epochs_done >= self.min_epochs
+            && epochs_done < self.epochs
     }
 
     /// Validates every field; errors name the field.
