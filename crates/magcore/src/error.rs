@@ -27,7 +27,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The data parsed but make no sense (units, too short, missing stream, ...).
-    #[error("{path}: {message}")]
+    #[error("{}{message}", path_prefix(.path))]
     Data {
         /// File or directory the data came from (may be empty for in-memory data).
         path: PathBuf,
@@ -94,5 +94,28 @@ impl Error {
     }
 }
 
+/// `"PATH: "`, or nothing for in-memory data (an empty path).
+fn path_prefix(path: &std::path::Path) -> String {
+    if path.as_os_str().is_empty() {
+        String::new()
+    } else {
+        format!("{}: ", path.display())
+    }
+}
+
 /// Result alias of magcore.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::Error;
+
+    #[test]
+    fn data_errors_name_their_file_and_only_then_a_colon() {
+        assert_eq!(
+            Error::data("a/b.txt", "too short").to_string(),
+            "a/b.txt: too short"
+        );
+        assert_eq!(Error::data("", "no windows").to_string(), "no windows");
+    }
+}
