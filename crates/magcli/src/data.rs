@@ -51,8 +51,13 @@ pub fn format(s: &str) -> Result<Format> {
 pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Trace>, String)> {
     let preset = Preset::from_name(name).map_err(|e| usage(format!("--building: {e}")))?;
     let seed = seed.unwrap_or_else(|| preset.default_seed());
+    let config = preset.config();
+    // The preset's settings are part of the name: a preset whose settings change (the survey
+    // minutes, say) must not read the traces an older build cached under the same name.
+    let settings = serde_json::to_vec(&config).context("serializing the preset's settings")?;
+    let tag = hex(&Sha256::digest(&settings)[..4]);
     let file = dir.join(format!(
-        "{name}-seed{seed}-gen{}.trc",
+        "{name}-seed{seed}-gen{}-{tag}.trc",
         synth::GENERATOR_VERSION
     ));
     if let Ok(bytes) = std::fs::read(&file) {
@@ -64,8 +69,7 @@ pub fn synth_traces(name: &str, seed: Option<u64>, dir: &Path) -> Result<(Vec<Tr
         }
     }
     let pb = crate::progress::spinner(&format!("generating {name}"));
-    let data =
-        synth::generate(&preset.config(), seed).with_context(|| format!("generating {name}"))?;
+    let data = synth::generate(&config, seed).with_context(|| format!("generating {name}"))?;
     pb.finish_and_clear();
     // Return what the cache holds (sensor streams in f32), so a first run and a later run
     // reading the cache see identical data (resume and sweeps compare it).

@@ -79,12 +79,12 @@ impl Preset {
         }
     }
 
-    /// Handheld walking time of a survey twin, minutes (`None` for random routes).
+    /// Handheld walking time of a survey twin, minutes (`None` for random routes): 2 h each,
+    /// the upper end of MagPIE's scale (13 h over 3 buildings and 2 platforms is 2.2 h per
+    /// building and platform; `docs/synthetic-buildings.md`, "Scale").
     fn survey_minutes(self) -> Option<f64> {
         match self {
-            Preset::SimCslPaths => Some(60.0),
-            Preset::SimTalbotPaths => Some(75.0),
-            Preset::SimLoomisPaths => Some(90.0),
+            Preset::SimCslPaths | Preset::SimTalbotPaths | Preset::SimLoomisPaths => Some(120.0),
             _ => None,
         }
     }
