@@ -3,7 +3,7 @@
 from its ground truth: the median speed over the GT samples moving faster than 0.3 m/s.
 
     magcli synth --preset sim-csl-paths --out /tmp/cslp
-    python3 tools/trial_speeds.py /tmp/cslp/sim-csl-paths/handheld 10 [p02-rev-t6,...]
+    python3 tools/trial_speeds.py /tmp/cslp/sim-csl-paths/handheld 19 [p02-rev-t6,...]
 
 The second argument is the trials per path and direction (README: 19 for sim-csl-paths);
 trial N of the folder is walk N of the survey plan (order path, trial, direction), so
