@@ -13,7 +13,7 @@ pub fn run(a: &SynthArgs) -> Result<()> {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| usage(format!("--config {}: {e}", p.display())))?;
-            SynthConfig::from_toml_str(&text, p)?
+            SynthConfig::from_toml_over(&preset.config(), &text, p)?
         }
         None => preset.config(),
     };

@@ -65,6 +65,36 @@ fn synth_writes_magpie_layout_that_info_reads() {
 }
 
 #[test]
+fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
+    // A short survey: the config changes two keys, the rest stays sim-loomis-paths'.
+    let cfg = write_file(
+        shared_dir(),
+        "short-survey.toml",
+        "[survey]\nminutes = 2.0\npath_length_m = [15.0, 20.0]\n",
+    );
+    let out = shared_dir().join("synth-loomis-paths");
+    ok(magcli()
+        .args(["synth", "--preset", "sim-loomis-paths", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out));
+    assert!(
+        out.join("sim-loomis-paths/handheld/magloc-trials.json")
+            .exists()
+    );
+    let cache = shared_dir().join("prep-loomis-paths");
+    ok(magcli()
+        .args(["prep", "--split", "by-path", "--data"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&cache));
+    let manifest = std::fs::read_to_string(cache.join("split.json")).unwrap();
+    for id in ["sim-loomis-paths/p00-fwd-t0", "sim-loomis-paths/p00-rev-t0"] {
+        assert!(manifest.contains(id), "{id} not in {manifest}");
+    }
+}
+
+#[test]
 fn train_writes_a_complete_run_directory() {
     let run = tiny_run();
     for f in [

@@ -73,16 +73,36 @@ impl SynthConfig {
     /// Parses a TOML text; `path` only names the source in errors (which give the line and
     /// the offending key).
     pub fn from_toml_str(text: &str, path: impl AsRef<Path>) -> Result<SynthConfig> {
-        let cfg: SynthConfig = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
-                .unwrap_or(0);
-            Error::data(
-                path.as_ref(),
-                format!("line {line}: {}", e.message().trim()),
-            )
-        })?;
+        let cfg: SynthConfig = parse_toml(text, path.as_ref())?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Parses a TOML text over `base` (a preset's configuration): the keys the text gives
+    /// replace `base`'s, tables merge key by key, every other key keeps `base`'s value.
+    /// Unknown keys and wrong types are errors with the line, as in
+    /// [`SynthConfig::from_toml_str`].
+    ///
+    /// ```
+    /// use magcore::synth::{Preset, SynthConfig};
+    /// let base = Preset::SimLoomisPaths.config();
+    /// let cfg = SynthConfig::from_toml_over(&base, "[survey]\nminutes = 10\n", "x.toml").unwrap();
+    /// assert_eq!(cfg.survey.as_ref().map(|s| s.minutes), Some(10.0));
+    /// assert_eq!((cfg.name, cfg.building), (base.name, base.building));
+    /// ```
+    pub fn from_toml_over(
+        base: &SynthConfig,
+        text: &str,
+        path: impl AsRef<Path>,
+    ) -> Result<SynthConfig> {
+        let path = path.as_ref();
+        // Keys and types are checked on the text alone first, so errors keep their lines.
+        parse_toml::<SynthConfig>(text, path)?;
+        let over: toml::Table = parse_toml(text, path)?;
+        let bad = |e: &dyn std::fmt::Display| Error::data(path, format!("over the preset: {e}"));
+        let mut merged = toml::Table::try_from(base).map_err(|e| bad(&e))?;
+        merge(&mut merged, over);
+        let cfg: SynthConfig = merged.try_into().map_err(|e| bad(&e))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -118,6 +138,30 @@ impl SynthConfig {
     }
 }
 
+/// Parses TOML `text` (from `path`, for errors) as a `T`; errors give the line.
+fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+            .unwrap_or(0);
+        Error::data(path, format!("line {line}: {}", e.message().trim()))
+    })
+}
+
+/// Puts `over`'s keys into `base`: tables present in both merge recursively, anything else
+/// replaces.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,6 +192,40 @@ mod tests {
         err_containing(live, &["survey.live_load_share", "building.live_loads"]);
         let text = "[survey]\nlive_load_share = 0.25\n[building]\nlive_loads = 4\n";
         SynthConfig::from_toml_str(text, "x").unwrap();
+    }
+
+    #[test]
+    fn toml_over_a_preset_keeps_every_key_it_does_not_give() {
+        for p in super::super::Preset::ALL {
+            let base = p.config();
+            assert_eq!(
+                SynthConfig::from_toml_over(&base, "", "x").unwrap(),
+                base,
+                "{p:?}"
+            );
+        }
+        let base = super::super::Preset::SimTalbotPaths.config();
+        let text = "walks = 3\n[survey]\nminutes = 5.0\n[walk]\nspeed_mean_ms = 1.1\n";
+        let cfg = SynthConfig::from_toml_over(&base, text, "x").unwrap();
+        let survey = cfg.survey.clone().unwrap();
+        assert_eq!(
+            (cfg.walks, survey.minutes, cfg.walk.speed_mean_ms),
+            (3, 5.0, 1.1)
+        );
+        let kept = base.survey.clone().unwrap();
+        assert_eq!(
+            (survey.path_length_m, survey.devices),
+            (kept.path_length_m, kept.devices)
+        );
+        assert_eq!(
+            (&cfg.building, &cfg.field, &cfg.sensor),
+            (&base.building, &base.field, &base.sensor)
+        );
+        assert_ne!(cfg.walk.speed_mean_ms, base.walk.speed_mean_ms);
+        let typo = SynthConfig::from_toml_over(&base, "\n[survey]\nminute = 5\n", "c.toml");
+        err_containing(typo, &["minute", "c.toml", "line 3"]);
+        let wrong = SynthConfig::from_toml_over(&base, "[survey]\nminutes = 0.0\n", "c.toml");
+        err_containing(wrong, &["survey.minutes"]);
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! Writes [`SynthData`] in MagPIE's on-disk layout (docs/magpie-format.md §2-3):
 //! `<out>/<building>/handheld/Output_{accel,gyro,mag,gt}<N>.txt`, whitespace-separated, no
 //! header, `t` in seconds from 0, fixed `{:.6}` formatting (byte-identical for the same
-//! config and seed), plus `<out>/building.json`. GT rows are `t x y z qx qy qz qw` (scalar
+//! config and seed), plus `<out>/building.json` and the trials' names, phones and live-load
+//! flags in `handheld/magloc-trials.json` ([`crate::io::magpie::labels`]). GT rows are `t x y z qx qy qz qw` (scalar
 //! last, world from device, Hamilton).
 use std::fmt::Write as _;
 use std::path::Path;
@@ -9,6 +10,7 @@ use std::path::Path;
 use super::SynthData;
 use crate::durable;
 use crate::error::{Error, Result};
+use crate::io::magpie::{TrialLabel, write_labels};
 
 /// Writes `data` under `out` in the MagPIE layout (trial N = walk index).
 pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
@@ -56,6 +58,16 @@ pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
         durable::write_atomic(&dir.join(format!("Output_mag{n}.txt")), mag.as_bytes())?;
         durable::write_atomic(&dir.join(format!("Output_gt{n}.txt")), gt.as_bytes())?;
     }
+    let labels: Vec<TrialLabel> = (0u32..)
+        .zip(&data.traces)
+        .map(|(n, tr)| TrialLabel {
+            n,
+            trial: tr.meta.trial.clone(),
+            device: tr.meta.device.clone(),
+            live_loads: tr.meta.live_loads,
+        })
+        .collect();
+    write_labels(&dir, &labels)?;
     durable::write_atomic(
         &out.join("building.json"),
         data.building.to_json().as_bytes(),
@@ -172,5 +184,47 @@ mod tests {
                 std::fs::read(b.path().join(&p)).unwrap()
             );
         }
+    }
+
+    #[test]
+    fn survey_names_phones_and_live_loads_survive_the_round_trip() {
+        let mut cfg = Preset::SimCslPaths.config();
+        cfg.building.live_loads = 4;
+        cfg.building.live_load_sessions = 2;
+        cfg.survey = Some(crate::synth::SurveyParams {
+            minutes: 2.0,
+            path_length_m: [15.0, 20.0],
+            live_load_share: 0.34,
+            ..Default::default()
+        });
+        let data = generate(&cfg, 3).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        write_magpie(&data, dir.path()).unwrap();
+        let opts = crate::io::ReadOptions::default();
+        let read = crate::io::read(dir.path(), &opts).unwrap().traces;
+        let meta = |t: &[crate::trace::Trace]| -> Vec<_> {
+            t.iter()
+                .map(|t| {
+                    (
+                        t.meta.trial.clone(),
+                        t.meta.device.clone(),
+                        t.meta.live_loads,
+                    )
+                })
+                .collect()
+        };
+        assert_eq!(meta(&read), meta(&data.traces));
+        assert!(read.iter().any(|t| t.meta.live_loads == Some(true)));
+        let ids: Vec<String> = read.iter().map(|t| t.meta.trial.clone()).collect();
+        let split = crate::split::Split::by_path(&read, &ids, 0.7, 0.15, 0).unwrap();
+        assert!(!split.test.is_empty() && !split.train.is_empty());
+
+        // Without the labels the trials are their numbers again, as in MagPIE.
+        let hh = dir.path().join("sim-csl-paths/handheld");
+        std::fs::remove_file(hh.join(crate::io::magpie::LABELS_FILE)).unwrap();
+        let bare = crate::io::read(dir.path(), &opts).unwrap().traces;
+        assert_eq!(bare[0].meta.trial, "0");
+        assert_eq!(bare[0].meta.device, None);
+        assert!(crate::split::Split::by_path(&bare, &ids, 0.7, 0.15, 0).is_err());
     }
 }

@@ -1,10 +1,10 @@
 //! Finding MagPIE trials: file names (`Output_<stream><N>.txt`, any case), the complete
 //! four-file groups below a root, and a trial's building, platform and live loads from its
-//! path (or [`TrialOverride`]s).
+//! path (or [`TrialOverride`]s, and [`TrialLabel`]s for names and phones).
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
 
-use super::{StreamKind, TrialOverride};
+use super::{StreamKind, TrialLabel, TrialOverride};
 use crate::error::Result;
 use crate::io::{ReadReport, walk_files};
 
@@ -113,15 +113,51 @@ pub fn find_trials(root: &Path, report: &mut ReadReport) -> Result<Vec<TrialFile
     Ok(out)
 }
 
-/// Building, platform and live loads of a trial.
+/// Building, platform and live loads of a trial, and its name and phone when a
+/// [`TrialLabel`] gives them.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TrialInfo {
     /// `csl`, `talbot`, `loomis` or `unknown`.
     pub building: String,
     /// `handheld`, `robot` or `unknown`.
     pub platform: String,
-    /// Live loads, when the path says.
+    /// Live loads, when the path (or a label) says.
     pub live_loads: Option<bool>,
+    /// The traces' trial name when labelled (else the trial number N).
+    pub trial: Option<String>,
+    /// The phone, when labelled.
+    pub device: Option<String>,
+}
+
+impl TrialInfo {
+    /// Takes the label's name, phone and live-load flag; an override's `live_loads` for
+    /// the trial's directory (`root`/`dir`) still wins.
+    pub fn label(
+        &mut self,
+        label: &TrialLabel,
+        root: &Path,
+        dir: &Path,
+        overrides: &[TrialOverride],
+    ) {
+        self.trial = Some(label.trial.clone());
+        self.device = label.device.clone();
+        let overridden =
+            matching_override(root, dir, overrides).is_some_and(|o| o.live_loads.is_some());
+        if label.live_loads.is_some() && !overridden {
+            self.live_loads = label.live_loads;
+        }
+    }
+}
+
+/// The override whose `dir` is a suffix of `dir` (or `root`/its `dir` is `dir`).
+fn matching_override<'a>(
+    root: &Path,
+    dir: &Path,
+    overrides: &'a [TrialOverride],
+) -> Option<&'a TrialOverride> {
+    overrides
+        .iter()
+        .find(|o| dir.ends_with(&o.dir) || root.join(&o.dir) == dir)
 }
 
 /// Infers [`TrialInfo`] from the path of `dir` below `root`: the first component (below
@@ -180,11 +216,10 @@ pub fn infer_info(root: &Path, dir: &Path, overrides: &[TrialOverride]) -> Trial
         building,
         platform,
         live_loads,
+        trial: None,
+        device: None,
     };
-    if let Some(o) = overrides
-        .iter()
-        .find(|o| dir.ends_with(&o.dir) || root.join(&o.dir) == dir)
-    {
+    if let Some(o) = matching_override(root, dir, overrides) {
         if let Some(b) = &o.building {
             info.building = b.to_lowercase();
         }

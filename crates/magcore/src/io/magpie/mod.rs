@@ -6,6 +6,8 @@
 //!   only when all four files exist (incomplete groups are warned about).
 //! - Building (`csl`, `talbot`, `loomis`), platform (`handheld`, `robot`) and live loads come
 //!   from the path (see [`infer_info`]), or from [`MagpieOptions::overrides`].
+//! - An optional `magloc-trials.json` beside the files (written by the simulator, see
+//!   [`labels`]) names the trials and their phones; without it a trial is called N.
 //! - Trials in [`MagpieOptions::exclusions`] (default: Loomis handheld 8–11) are skipped.
 //! - Lines split on `[\s,;]+`; CRLF, empty lines and `#`/`%` lines are fine; leading header
 //!   lines are skipped (warned); extra columns are ignored (warned); too few columns is an
@@ -25,6 +27,7 @@
 //!
 //! The GT quaternion's convention is unconfirmed, so it is parsed but not put into
 //! [`Trace::world_from_device`] (which stays `None`).
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -34,11 +37,13 @@ use crate::error::{Error, Result};
 use crate::trace::Trace;
 
 pub mod discover;
+pub mod labels;
 pub mod parse;
 mod trial;
 mod units;
 
 pub use discover::{TrialFiles, TrialInfo, find_trials, infer_info, match_file_name};
+pub use labels::{LABELS_FILE, TrialLabel, read_labels, write_labels};
 pub use parse::{MAX_ABS_TIME, RawStream, max_abs, parse_stream};
 use trial::build_trial;
 
@@ -146,21 +151,47 @@ fn read_stream(path: &Path, kind: StreamKind, report: &mut ReadReport) -> Result
     parse_stream(&String::from_utf8_lossy(&bytes), path, kind, report)
 }
 
-/// Reads one trial from its files.
+/// Reads one trial from its files (named by its directory's [`LABELS_FILE`], if any).
 pub fn read_trial(
     root: &Path,
     files: &TrialFiles,
     opts: &ReadOptions,
     report: &mut ReadReport,
 ) -> Result<Vec<Trace>> {
-    let info = infer_info(root, &files.dir, &opts.magpie.overrides);
+    let labels = read_labels(&files.dir)?;
+    let info = trial_info(root, files, opts, &labels);
+    read_labelled_trial(files, &info, opts, report)
+}
+
+/// The trial's info from its path, its label in `labels` (by N) and the overrides.
+fn trial_info(
+    root: &Path,
+    files: &TrialFiles,
+    opts: &ReadOptions,
+    labels: &BTreeMap<u32, TrialLabel>,
+) -> TrialInfo {
+    let overrides = &opts.magpie.overrides;
+    let mut info = infer_info(root, &files.dir, overrides);
+    if let Some(l) = labels.get(&files.n) {
+        info.label(l, root, &files.dir, overrides);
+    }
+    info
+}
+
+/// Reads one trial's files as the trial `info`.
+fn read_labelled_trial(
+    files: &TrialFiles,
+    info: &TrialInfo,
+    opts: &ReadOptions,
+    report: &mut ReadReport,
+) -> Result<Vec<Trace>> {
     let streams = [
         read_stream(&files.accel, StreamKind::Accel, report)?,
         read_stream(&files.gyro, StreamKind::Gyro, report)?,
         read_stream(&files.mag, StreamKind::Mag, report)?,
         read_stream(&files.gt, StreamKind::Gt, report)?,
     ];
-    build_trial(files, &info, streams, opts, report)
+    build_trial(files, info, streams, opts, report)
 }
 
 /// Parses a trial from four texts in memory (accel, gyro, mag, gt), as if its files were
@@ -214,8 +245,13 @@ pub fn read(root: &Path, opts: &ReadOptions) -> Result<DataSet> {
         return Err(Error::data(root, msg));
     }
     let mut traces = Vec::new();
+    // Each directory's labels, read once.
+    let mut labels: BTreeMap<PathBuf, BTreeMap<u32, TrialLabel>> = BTreeMap::new();
     for files in &trials {
-        let info = infer_info(root, &files.dir, &opts.magpie.overrides);
+        if !labels.contains_key(&files.dir) {
+            labels.insert(files.dir.clone(), read_labels(&files.dir)?);
+        }
+        let info = trial_info(root, files, opts, &labels[&files.dir]);
         let excluded = opts.magpie.exclusions.iter().any(|e| {
             e.trial == files.n
                 && e.building.eq_ignore_ascii_case(&info.building)
@@ -232,7 +268,7 @@ pub fn read(root: &Path, opts: &ReadOptions) -> Result<DataSet> {
             report.repair("excluded_trials", 1);
             continue;
         }
-        traces.extend(read_trial(root, files, opts, &mut report)?);
+        traces.extend(read_labelled_trial(files, &info, opts, &mut report)?);
     }
     Ok(DataSet { traces, report })
 }

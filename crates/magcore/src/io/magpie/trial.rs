@@ -55,8 +55,9 @@ pub(super) fn build_trial(
     let meta = TraceMeta {
         dataset: "magpie".into(),
         building: info.building.clone(),
-        trial: files.n.to_string(),
+        trial: info.trial.clone().unwrap_or_else(|| files.n.to_string()),
         platform: info.platform.clone(),
+        device: info.device.clone(),
         live_loads: info.live_loads,
         source: files.dir.display().to_string(),
         units: unit_names,
