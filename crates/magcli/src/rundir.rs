@@ -26,7 +26,10 @@ pub fn versions() -> Value {
     })
 }
 
-/// Writes `run.json` in `dir` (atomically).
+/// Writes `run.json` in `dir` (atomically). A folder run into again by the same command (a
+/// resumed training, a sweep run in pieces) keeps the earlier invocations: `invocations`
+/// lists every `{argv, started_unix_s}`, oldest first; `argv` and `started_unix_s` are this
+/// one's.
 pub fn write_record(
     dir: &Path,
     command: &str,
@@ -34,16 +37,42 @@ pub fn write_record(
     seed: u64,
     data: Value,
 ) -> Result<()> {
+    let argv: Vec<String> = std::env::args().collect();
+    let started = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let path = dir.join("run.json");
+    let mut invocations = earlier_invocations(&path, command);
+    invocations.push(json!({"argv": argv, "started_unix_s": started}));
     let record = json!({
         "command": command,
-        "argv": std::env::args().collect::<Vec<_>>(),
+        "argv": argv,
+        "invocations": invocations,
         "settings": settings,
         "seed": seed,
         "versions": versions(),
         "data": data,
-        "started_unix_s": std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
+        "started_unix_s": started,
     });
-    write_json(&dir.join("run.json"), &record)
+    write_json(&path, &record)
+}
+
+/// The invocations an existing `run.json` of the same command records (one, from its `argv`,
+/// for records written before `invocations` existed); none for another command, a missing
+/// file or one that does not parse.
+fn earlier_invocations(path: &Path, command: &str) -> Vec<Value> {
+    let Some(old) = std::fs::read(path)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+        .filter(|v| v["command"] == command)
+    else {
+        return Vec::new();
+    };
+    match old["invocations"].as_array() {
+        Some(list) => list.clone(),
+        None => vec![json!({"argv": old["argv"], "started_unix_s": old["started_unix_s"]})],
+    }
 }
 
 /// Writes pretty JSON atomically.
@@ -59,5 +88,38 @@ pub fn log(dir: &Path, line: &str) {
         .open(dir.join("log.txt"))
     {
         let _ = writeln!(f, "{line}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_run_again_keeps_its_earlier_invocations() {
+        let dir = tempfile::tempdir().unwrap();
+        let read = || -> Value {
+            serde_json::from_slice(&std::fs::read(dir.path().join("run.json")).unwrap()).unwrap()
+        };
+        write_record(dir.path(), "sweep", json!({}), 0, json!({})).unwrap();
+        write_record(dir.path(), "sweep", json!({"sigmas": [0]}), 0, json!({})).unwrap();
+        let r = read();
+        let list = r["invocations"].as_array().unwrap();
+        assert_eq!(list.len(), 2);
+        assert_eq!(list[1]["argv"], r["argv"]);
+        assert_eq!(r["settings"]["sigmas"][0], 0);
+        // A record of another command starts the list again.
+        write_record(dir.path(), "train", json!({}), 0, json!({})).unwrap();
+        assert_eq!(read()["invocations"].as_array().unwrap().len(), 1);
+        // A record from before `invocations` counts as one.
+        let old = json!({"command": "sweep", "argv": ["magcli", "sweep"], "started_unix_s": 5});
+        std::fs::write(dir.path().join("run.json"), old.to_string()).unwrap();
+        write_record(dir.path(), "sweep", json!({}), 0, json!({})).unwrap();
+        let list = read()["invocations"].as_array().unwrap().clone();
+        assert_eq!(list.len(), 2);
+        assert_eq!(
+            list[0],
+            json!({"argv": ["magcli", "sweep"], "started_unix_s": 5})
+        );
     }
 }
