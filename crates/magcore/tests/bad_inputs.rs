@@ -468,6 +468,34 @@ fn magpie_cases() -> Vec<Case> {
             expect: repaired(&[("incomplete_trials", 1)], 1, 1),
         },
         Case {
+            name: "magpie_trial_labels_not_json",
+            files: [
+                trial_files(3, bytes4(magpie_texts()), None),
+                vec![(
+                    format!("{TRIAL_DIR}/magloc-trials.json"),
+                    b"[\n{\"n\": 3, \"trial\": \"p00-fwd-t0\",}\n]".to_vec(),
+                )],
+            ]
+            .concat(),
+            read: "",
+            via: Via::Read(Format::Magpie),
+            expect: err(&["magloc-trials.json", "line 2", "expected a JSON array"]),
+        },
+        Case {
+            name: "magpie_trial_labels_for_absent_trials_are_unused",
+            files: [
+                trial_files(3, bytes4(magpie_texts()), None),
+                vec![(
+                    format!("{TRIAL_DIR}/magloc-trials.json"),
+                    b"[{\"n\": 7, \"trial\": \"p00-fwd-t0\"}]".to_vec(),
+                )],
+            ]
+            .concat(),
+            read: "",
+            via: Via::Read(Format::Magpie),
+            expect: repaired(&[], 0, 1),
+        },
+        Case {
             name: "magpie_empty_folder",
             files: vec![("csl/notes.md".into(), b"nothing here".to_vec())],
             read: "",
