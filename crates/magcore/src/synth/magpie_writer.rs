@@ -2,8 +2,8 @@
 //! `<out>/<building>/handheld/Output_{accel,gyro,mag,gt}<N>.txt`, whitespace-separated, no
 //! header, `t` in seconds from 0, fixed `{:.6}` formatting (byte-identical for the same
 //! config and seed), plus `<out>/building.json` and the trials' names, phones and live-load
-//! flags in `handheld/magloc-trials.json` ([`crate::io::magpie::labels`]). GT rows are `t x y z qx qy qz qw` (scalar
-//! last, world from device, Hamilton).
+//! flags in `handheld/magloc-trials.json` ([`crate::io::magpie::labels`]). GT rows are
+//! `t x y z qx qy qz qw` (scalar last, world from device, Hamilton).
 use std::fmt::Write as _;
 use std::path::Path;
 

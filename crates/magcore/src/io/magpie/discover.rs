@@ -129,42 +129,23 @@ pub struct TrialInfo {
     pub device: Option<String>,
 }
 
-impl TrialInfo {
-    /// Takes the label's name, phone and live-load flag; an override's `live_loads` for
-    /// the trial's directory (`root`/`dir`) still wins.
-    pub fn label(
-        &mut self,
-        label: &TrialLabel,
-        root: &Path,
-        dir: &Path,
-        overrides: &[TrialOverride],
-    ) {
-        self.trial = Some(label.trial.clone());
-        self.device = label.device.clone();
-        let overridden =
-            matching_override(root, dir, overrides).is_some_and(|o| o.live_loads.is_some());
-        if label.live_loads.is_some() && !overridden {
-            self.live_loads = label.live_loads;
-        }
-    }
-}
-
-/// The override whose `dir` is a suffix of `dir` (or `root`/its `dir` is `dir`).
-fn matching_override<'a>(
-    root: &Path,
-    dir: &Path,
-    overrides: &'a [TrialOverride],
-) -> Option<&'a TrialOverride> {
-    overrides
-        .iter()
-        .find(|o| dir.ends_with(&o.dir) || root.join(&o.dir) == dir)
-}
-
 /// Infers [`TrialInfo`] from the path of `dir` below `root`: the first component (below
 /// the root, then the root's own from the end) containing `csl`/`talbot`/`loomis`, `hand`
 /// versus `robot`/`wheel`, and `without`/`no_ll`/`noll` (false) before
 /// `live`/`_ll`/`ll_`/`with` (true). An override whose `dir` is a suffix of `dir` wins.
 pub fn infer_info(root: &Path, dir: &Path, overrides: &[TrialOverride]) -> TrialInfo {
+    labelled_info(root, dir, None, overrides)
+}
+
+/// [`infer_info`] with the trial's [`TrialLabel`], if any, between the path and the
+/// overrides: the label gives the name and phone, and its live-load flag beats the path's
+/// guess; an override still beats both.
+pub(super) fn labelled_info(
+    root: &Path,
+    dir: &Path,
+    label: Option<&TrialLabel>,
+    overrides: &[TrialOverride],
+) -> TrialInfo {
     let names = |p: &Path| -> Vec<String> {
         p.components()
             .filter_map(|c| match c {
@@ -215,11 +196,14 @@ pub fn infer_info(root: &Path, dir: &Path, overrides: &[TrialOverride]) -> Trial
     let mut info = TrialInfo {
         building,
         platform,
-        live_loads,
-        trial: None,
-        device: None,
+        live_loads: label.and_then(|l| l.live_loads).or(live_loads),
+        trial: label.map(|l| l.trial.clone()),
+        device: label.and_then(|l| l.device.clone()),
     };
-    if let Some(o) = matching_override(root, dir, overrides) {
+    if let Some(o) = overrides
+        .iter()
+        .find(|o| dir.ends_with(&o.dir) || root.join(&o.dir) == dir)
+    {
         if let Some(b) = &o.building {
             info.building = b.to_lowercase();
         }

@@ -79,12 +79,9 @@ pub fn read_labels(dir: &Path) -> Result<BTreeMap<u32, TrialLabel>> {
     Ok(out)
 }
 
-/// Writes `labels` as `dir`/[`LABELS_FILE`] (atomically, durably).
+/// Writes `labels` as `dir`/[`LABELS_FILE`] ([`durable::write_json`]).
 pub fn write_labels(dir: &Path, labels: &[TrialLabel]) -> Result<()> {
-    let path = dir.join(LABELS_FILE);
-    let json = serde_json::to_string_pretty(labels)
-        .map_err(|e| Error::data(&path, format!("cannot serialize the labels: {e}")))?;
-    durable::write_atomic(&path, json.as_bytes())
+    durable::write_json(&dir.join(LABELS_FILE), &labels)
 }
 
 #[cfg(test)]

@@ -28,6 +28,7 @@
 //! The GT quaternion's convention is unconfirmed, so it is parsed but not put into
 //! [`Trace::world_from_device`] (which stays `None`).
 use std::collections::BTreeMap;
+use std::collections::btree_map::Entry;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -170,12 +171,8 @@ fn trial_info(
     opts: &ReadOptions,
     labels: &BTreeMap<u32, TrialLabel>,
 ) -> TrialInfo {
-    let overrides = &opts.magpie.overrides;
-    let mut info = infer_info(root, &files.dir, overrides);
-    if let Some(l) = labels.get(&files.n) {
-        info.label(l, root, &files.dir, overrides);
-    }
-    info
+    let label = labels.get(&files.n);
+    discover::labelled_info(root, &files.dir, label, &opts.magpie.overrides)
 }
 
 /// Reads one trial's files as the trial `info`.
@@ -248,10 +245,11 @@ pub fn read(root: &Path, opts: &ReadOptions) -> Result<DataSet> {
     // Each directory's labels, read once.
     let mut labels: BTreeMap<PathBuf, BTreeMap<u32, TrialLabel>> = BTreeMap::new();
     for files in &trials {
-        if !labels.contains_key(&files.dir) {
-            labels.insert(files.dir.clone(), read_labels(&files.dir)?);
-        }
-        let info = trial_info(root, files, opts, &labels[&files.dir]);
+        let dir_labels = match labels.entry(files.dir.clone()) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(read_labels(&files.dir)?),
+        };
+        let info = trial_info(root, files, opts, dir_labels);
         let excluded = opts.magpie.exclusions.iter().any(|e| {
             e.trial == files.n
                 && e.building.eq_ignore_ascii_case(&info.building)
