@@ -43,10 +43,11 @@ pub const DEFAULT_FRACTIONS: (f64, f64) = (0.7, 0.15);
 /// How to split a data set, as written on the command line or in an experiment file.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SplitSpec {
-    /// `auto`: the manifest that came with the data (a prep cache), else the MagPIE rule for
-    /// MagPIE data ([`Split::magpie_rule`]), else [`Split::by_path`] with
-    /// [`DEFAULT_FRACTIONS`] when every trace is a survey trial (the `sim-*-paths`
-    /// buildings), else [`DEFAULT_FRACTIONS`] by seed.
+    /// `auto`: the manifest that came with the data (a prep cache), else [`Split::by_path`]
+    /// with [`DEFAULT_FRACTIONS`] when every trace is a survey trial (the `sim-*-paths`
+    /// buildings, in memory or written to disk in the MagPIE layout with their trial
+    /// labels), else the MagPIE rule for MagPIE data ([`Split::magpie_rule`]), else
+    /// [`DEFAULT_FRACTIONS`] by seed.
     Auto,
     /// `by-path` or `by-path:TRAIN:VAL`: [`Split::by_path`] with these fractions (default
     /// [`DEFAULT_FRACTIONS`]) of the trials of each path and direction.
@@ -166,9 +167,10 @@ impl<'a> Rule<'a> {
             SplitSpec::Manifest(path) => Rule::Manifest(path),
             SplitSpec::Fraction { train, val } => Rule::Fraction(*train, *val),
             SplitSpec::ByPath { train, val } => Rule::ByPath(*train, *val),
+            // Survey trials before the MagPIE rule: a `-paths` building read back from disk
+            // is MagPIE data too, and must split as the same building generated in memory.
             SplitSpec::Auto => match bundled {
                 Some(m) => Rule::Manifest(m),
-                None if traces.first().is_some_and(|t| t.meta.dataset == "magpie") => Rule::Magpie,
                 None if !traces.is_empty()
                     && traces
                         .iter()
@@ -176,6 +178,7 @@ impl<'a> Rule<'a> {
                 {
                     Rule::ByPath(train, val)
                 }
+                None if traces.first().is_some_and(|t| t.meta.dataset == "magpie") => Rule::Magpie,
                 None => Rule::Fraction(train, val),
             },
         }
@@ -329,8 +332,8 @@ impl Split {
 
     /// Resolves `spec` for `traces` (`ids[i]` the id of trace i): a manifest (the spec's or,
     /// for `auto`, the `bundled` one that came with the data) read against `ids`, fractions
-    /// by `seed`, the MagPIE rule ([`magpie_keys`]) for `auto` on MagPIE traces, else
-    /// [`DEFAULT_FRACTIONS`] by `seed`.
+    /// by `seed`, for `auto` the by-path split on survey trials or the MagPIE rule
+    /// ([`magpie_keys`]) on other MagPIE traces, else [`DEFAULT_FRACTIONS`] by `seed`.
     ///
     /// Errors name the manifest file (unreadable, unknown ids) or the bad fraction.
     pub fn from_spec(
@@ -883,6 +886,13 @@ mod tests {
             Split::rule(&SplitSpec::Auto, &traces("magpie", 3), None),
             "magpie-rule"
         );
+        // The same survey read back from MagPIE files splits by path too.
+        let mut on_disk = tr.clone();
+        on_disk
+            .iter_mut()
+            .for_each(|t| t.meta.dataset = "magpie".into());
+        let back = Split::from_spec(&SplitSpec::Auto, &on_disk, &ids, None, 5).unwrap();
+        assert_eq!(back, auto);
         let spec: SplitSpec = "by-path:0.6:0.2".parse().unwrap();
         assert_eq!(
             spec,

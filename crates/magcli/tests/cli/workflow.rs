@@ -82,16 +82,23 @@ fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
         out.join("sim-loomis-paths/handheld/magloc-trials.json")
             .exists()
     );
-    let cache = shared_dir().join("prep-loomis-paths");
-    ok(magcli()
-        .args(["prep", "--split", "by-path", "--data"])
-        .arg(&out)
-        .arg("--out")
-        .arg(&cache));
-    let manifest = std::fs::read_to_string(cache.join("split.json")).unwrap();
+    // `auto` (no --split) splits the files by path, as the building generated in memory.
+    let split_of = |name: &str, split: &[&str]| {
+        let cache = shared_dir().join(name);
+        ok(magcli()
+            .arg("prep")
+            .args(split)
+            .arg("--data")
+            .arg(&out)
+            .arg("--out")
+            .arg(&cache));
+        std::fs::read_to_string(cache.join("split.json")).unwrap()
+    };
+    let manifest = split_of("prep-loomis-paths", &["--split", "by-path"]);
     for id in ["sim-loomis-paths/p00-fwd-t0", "sim-loomis-paths/p00-rev-t0"] {
         assert!(manifest.contains(id), "{id} not in {manifest}");
     }
+    assert_eq!(split_of("prep-loomis-paths-auto", &[]), manifest);
 }
 
 #[test]
