@@ -66,20 +66,23 @@ fn synth_writes_magpie_layout_that_info_reads() {
 
 #[test]
 fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
-    // A short survey: the config changes two keys, the rest stays sim-loomis-paths'.
+    // A short survey: the config changes one key, the rest stays sim-csl-paths'. Its paths
+    // cover the building whatever `minutes` says, so this is the floor: 4 paths x 2
+    // directions x 3 trials (`min_trials`), 24 walks of about 19 min (sim-loomis-paths'
+    // floor is over 50 min). MagPIE's rule would split them 15/5/4, by path 8/8/8.
     let cfg = write_file(
         shared_dir(),
         "short-survey.toml",
-        "[survey]\nminutes = 2.0\npath_length_m = [15.0, 20.0]\n",
+        "[survey]\nminutes = 2.0\n",
     );
-    let out = shared_dir().join("synth-loomis-paths");
+    let out = shared_dir().join("synth-csl-paths");
     ok(magcli()
-        .args(["synth", "--preset", "sim-loomis-paths", "--config"])
+        .args(["synth", "--preset", "sim-csl-paths", "--config"])
         .arg(&cfg)
         .arg("--out")
         .arg(&out));
     assert!(
-        out.join("sim-loomis-paths/handheld/magloc-trials.json")
+        out.join("sim-csl-paths/handheld/magloc-trials.json")
             .exists()
     );
     // `auto` (no --split) splits the files by path, as the building generated in memory.
@@ -94,11 +97,11 @@ fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
             .arg(&cache));
         std::fs::read_to_string(cache.join("split.json")).unwrap()
     };
-    let manifest = split_of("prep-loomis-paths", &["--split", "by-path"]);
-    for id in ["sim-loomis-paths/p00-fwd-t0", "sim-loomis-paths/p00-rev-t0"] {
+    let manifest = split_of("prep-csl-paths", &["--split", "by-path"]);
+    for id in ["sim-csl-paths/p00-fwd-t0", "sim-csl-paths/p00-rev-t0"] {
         assert!(manifest.contains(id), "{id} not in {manifest}");
     }
-    assert_eq!(split_of("prep-loomis-paths-auto", &[]), manifest);
+    assert_eq!(split_of("prep-csl-paths-auto", &[]), manifest);
 }
 
 #[test]
