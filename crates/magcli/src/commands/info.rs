@@ -1,6 +1,7 @@
 //! `magcli info`: what a data set holds.
 use anyhow::Result;
 use magcore::io::summary::summarize;
+use magcore::synth::HoldStats;
 
 use crate::cli::InfoArgs;
 use crate::data;
@@ -9,6 +10,8 @@ use crate::data;
 pub fn run(a: &InfoArgs) -> Result<()> {
     let loaded = data::load(&a.source)?;
     let s = summarize(&loaded.traces);
+    // How the phone was held, where the data carry true attitudes (synthetic buildings).
+    let hold = HoldStats::of(&loaded.traces);
     if a.json {
         let mut v = serde_json::to_value(&s)?;
         if let Some(o) = v.as_object_mut() {
@@ -22,6 +25,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
                 "repairs".into(),
                 serde_json::to_value(&loaded.report.repairs)?,
             );
+            o.insert("hold".into(), serde_json::to_value(&hold)?);
         }
         println!("{}", serde_json::to_string(&v)?);
         return Ok(());
@@ -40,6 +44,9 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             g.floor.as_deref().unwrap_or("-"),
             g.units
         );
+    }
+    if let Some(h) = &hold {
+        println!("{}", h.describe());
     }
     for w in &loaded.report.warnings {
         println!("warning: {w}");

@@ -36,5 +36,8 @@ pub fn run(a: &SynthArgs) -> Result<()> {
         metres,
         a.out.display()
     );
+    if let Some(h) = synth::HoldStats::of(&data.traces) {
+        println!("{}", h.describe());
+    }
     Ok(())
 }

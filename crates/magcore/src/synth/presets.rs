@@ -1,9 +1,9 @@
 //! [`Preset`]: the three built-in buildings, ranked like MagPIE's CSL < Talbot < Loomis.
 use serde::{Deserialize, Serialize};
 
-use super::attitude::Pose;
 use super::building::BuildingParams;
 use super::config::SynthConfig;
+use super::hold::Hold;
 use super::survey::SurveyParams;
 use crate::error::{Error, Result};
 
@@ -14,6 +14,11 @@ use crate::error::{Error, Result};
 /// | `sim-csl` | 40 x 25 m | 4 x 3 | 2.2 m | 7.5 m | 1 / 2 / no | 24 x 60-90 s (30 min) |
 /// | `sim-talbot` | 70 x 40 m | 5 x 3 | 2.5 m | 6.5 m | 2 / 3 / yes | 28 x 60-90 s (35 min) |
 /// | `sim-loomis` | 110 x 60 m | 6 x 4 | 2.7 m | 8 m | 3 / 4 / yes | 30 x 75-105 s (45 min) |
+///
+/// The `-paths` presets survey the same buildings as MagPIE was surveyed (fixed paths, both
+/// directions, 120 minutes) with one phone in a steady hold ([`Hold::Steady`], what the
+/// paper says of MagPIE); the `-paths-handheld` variants hold three phones freely in the
+/// hand ([`Hold::HandHeld`]).
 ///
 /// ```
 /// use magcore::synth::Preset;
@@ -29,23 +34,35 @@ pub enum Preset {
     SimTalbot,
     /// Large building (Loomis-like).
     SimLoomis,
-    /// `sim-csl` surveyed as MagPIE was: fixed paths, both directions, repeated trials.
+    /// `sim-csl` surveyed as MagPIE was: fixed paths, both directions, repeated trials, one
+    /// phone in the steady hold MagPIE's paper describes ([`Preset::config`]).
     SimCslPaths,
     /// `sim-talbot` surveyed as MagPIE was.
     SimTalbotPaths,
     /// `sim-loomis` surveyed as MagPIE was.
     SimLoomisPaths,
+    /// The hand-held variant of `sim-csl-paths`: three phones held freely in the hand
+    /// (pitch and roll spread of 10-12° between trials, drifts and re-grips within them).
+    SimCslPathsHandheld,
+    /// The hand-held variant of `sim-talbot-paths`.
+    SimTalbotPathsHandheld,
+    /// The hand-held variant of `sim-loomis-paths`.
+    SimLoomisPathsHandheld,
 }
 
 impl Preset {
-    /// All presets: the random-route buildings smallest first, then their survey twins.
-    pub const ALL: [Preset; 6] = [
+    /// All presets: the random-route buildings smallest first, then their survey twins, then
+    /// the surveys' hand-held variants.
+    pub const ALL: [Preset; 9] = [
         Preset::SimCsl,
         Preset::SimTalbot,
         Preset::SimLoomis,
         Preset::SimCslPaths,
         Preset::SimTalbotPaths,
         Preset::SimLoomisPaths,
+        Preset::SimCslPathsHandheld,
+        Preset::SimTalbotPathsHandheld,
+        Preset::SimLoomisPathsHandheld,
     ];
 
     /// Looks a preset up by name (as `str::parse`); the error lists the allowed names.
@@ -72,32 +89,47 @@ impl Preset {
     /// ```
     pub fn random_route_twin(self) -> Preset {
         match self {
-            Preset::SimCslPaths => Preset::SimCsl,
-            Preset::SimTalbotPaths => Preset::SimTalbot,
-            Preset::SimLoomisPaths => Preset::SimLoomis,
+            Preset::SimCslPaths | Preset::SimCslPathsHandheld => Preset::SimCsl,
+            Preset::SimTalbotPaths | Preset::SimTalbotPathsHandheld => Preset::SimTalbot,
+            Preset::SimLoomisPaths | Preset::SimLoomisPathsHandheld => Preset::SimLoomis,
             p => p,
         }
     }
 
-    /// Handheld walking time of a survey twin, minutes (`None` for random routes): 2 h each,
-    /// the upper end of MagPIE's scale (13 h over 3 buildings and 2 platforms is 2.2 h per
-    /// building and platform; `docs/synthetic-buildings.md`, "Scale").
-    fn survey_minutes(self) -> Option<f64> {
+    /// How the phone is held in a survey (`None` for random routes).
+    ///
+    /// ```
+    /// use magcore::synth::{Hold, Preset};
+    /// assert_eq!(Preset::SimCslPaths.hold(), Some(Hold::Steady));
+    /// assert_eq!(Preset::SimCslPathsHandheld.hold(), Some(Hold::HandHeld));
+    /// assert_eq!(Preset::SimCsl.hold(), None);
+    /// ```
+    pub fn hold(self) -> Option<Hold> {
         match self {
-            Preset::SimCslPaths | Preset::SimTalbotPaths | Preset::SimLoomisPaths => Some(120.0),
+            Preset::SimCslPaths | Preset::SimTalbotPaths | Preset::SimLoomisPaths => {
+                Some(Hold::Steady)
+            }
+            Preset::SimCslPathsHandheld
+            | Preset::SimTalbotPathsHandheld
+            | Preset::SimLoomisPathsHandheld => Some(Hold::HandHeld),
             _ => None,
         }
     }
 
+    /// Handheld walking time of a survey, minutes: 2 h each, the upper end of MagPIE's scale
+    /// (13 h over 3 buildings and 2 platforms is 2.2 h per building and platform;
+    /// `docs/synthetic-buildings.md`, "Scale").
+    const SURVEY_MINUTES: f64 = 120.0;
+
     /// The preset's configuration: `sim-csl` is [`SynthConfig::default`]; the larger two
     /// change the walks and the building's layout (the table above).
     pub fn config(self) -> SynthConfig {
-        let mut cfg = match self {
-            Preset::SimCsl | Preset::SimCslPaths => SynthConfig {
+        let mut cfg = match self.random_route_twin() {
+            Preset::SimCsl => SynthConfig {
                 name: self.name().to_string(),
                 ..SynthConfig::default()
             },
-            Preset::SimTalbot | Preset::SimTalbotPaths => self.larger(Layout {
+            Preset::SimTalbot => self.larger(Layout {
                 walks: 28,
                 walk_duration_s: [60.0, 90.0],
                 footprint_m: [70.0, 40.0],
@@ -108,7 +140,7 @@ impl Preset {
                 elevators: 2,
                 stairs: 3,
             }),
-            Preset::SimLoomis | Preset::SimLoomisPaths => self.larger(Layout {
+            _ => self.larger(Layout {
                 walks: 30,
                 walk_duration_s: [75.0, 105.0],
                 footprint_m: [110.0, 60.0],
@@ -120,12 +152,12 @@ impl Preset {
                 stairs: 4,
             }),
         };
-        if let Some(minutes) = self.survey_minutes() {
-            cfg.walk.pose = Pose::HandHeld;
+        if let Some(hold) = self.hold() {
             cfg.survey = Some(SurveyParams {
-                minutes,
+                minutes: Self::SURVEY_MINUTES,
                 ..SurveyParams::default()
             });
+            hold.apply(&mut cfg);
         }
         cfg
     }
@@ -175,6 +207,9 @@ crate::named_enum!(Preset, key = "preset", error = Error, {
     SimCslPaths => "sim-csl-paths",
     SimTalbotPaths => "sim-talbot-paths",
     SimLoomisPaths => "sim-loomis-paths",
+    SimCslPathsHandheld => "sim-csl-paths-handheld",
+    SimTalbotPathsHandheld => "sim-talbot-paths-handheld",
+    SimLoomisPathsHandheld => "sim-loomis-paths-handheld",
 });
 
 #[cfg(test)]
