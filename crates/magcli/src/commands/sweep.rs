@@ -159,28 +159,34 @@ fn base_job(a: &SweepArgs) -> Result<TrainJob> {
     })
 }
 
-/// A sweep in progress: its data, split and prepared traces.
+/// A sweep in progress: its data and prepared traces. Each seed draws its own split (with
+/// the network's initialization and shuffling), so seed `s` splits as `magcli train --seed s`
+/// does and the seed spread of a threshold covers the split too.
 struct Sweep<'a> {
     base: TrainJob,
     loaded: Loaded,
     prepared: BTreeMap<String, Vec<Prepared>>,
-    split: Split,
     out: &'a Path,
 }
 
 impl<'a> Sweep<'a> {
-    /// Loads and splits the data of the base training job; results go under `out`.
+    /// Loads the data of the base training job; results go under `out`.
     fn open(base: TrainJob, out: &'a Path) -> Result<Sweep<'a>> {
         let loaded = base.load()?;
-        let ids = loaded.ids();
-        let split = loaded.split(&base.split, &ids, base.train.seed)?;
+        // Fails here, before any unit runs, when the split cannot be drawn.
+        loaded.split(&base.split, &loaded.ids(), base.train.seed)?;
         Ok(Sweep {
             base,
             loaded,
             prepared: BTreeMap::new(),
-            split,
             out,
         })
+    }
+
+    /// The split of seed `seed` (drawn from the base job's split rule; deterministic).
+    fn split(&self, seed: u64) -> Result<Split> {
+        self.loaded
+            .split(&self.base.split, &self.loaded.ids(), seed)
     }
 
     /// Prepares the traces with features `f` once (before units that need them run).
@@ -211,9 +217,14 @@ impl<'a> Sweep<'a> {
         job.train.arch = n.arch;
         job.train.train_rotation = n.train_rotation;
         job.train.seed = n.seed;
+        let split = self.split(n.seed)?.to_manifest(&self.loaded.ids());
         let hash = {
-            let text =
-                serde_json::to_string(&(&job.pipeline, &job.train, &self.loaded.fingerprint))?;
+            let text = serde_json::to_string(&(
+                &job.pipeline,
+                &job.train,
+                &self.loaded.fingerprint,
+                &split,
+            ))?;
             crate::data::hex(&Sha256::digest(text.as_bytes()))[..16].to_string()
         };
         let dir = self.out.join("models").join(format!(
@@ -228,39 +239,40 @@ impl<'a> Sweep<'a> {
         Ok((job, dir))
     }
 
-    /// The prepared traces `idx` (of the split) with features `f`.
+    /// The prepared traces `idx` (of a split) with features `f`.
     fn traces(&self, f: FeatureSet, idx: &[usize]) -> Vec<Prepared> {
         let p = self.prepared(f);
         idx.iter().map(|&i| p[i].clone()).collect()
     }
 
     /// The mean-position guess and k-NN on the test windows of `ev`, k-NN fitted on the
-    /// training traces under the training rotation of the scenario.
+    /// training traces of network `n`'s split under the training rotation of the scenario.
     fn baselines(
         &self,
-        f: FeatureSet,
+        n: &Network,
         train_rot: &RotationSpec,
-        seed: u64,
         ev: &evaluate::Evaluation,
     ) -> Result<evaluate::Baselines> {
         let pipeline = Pipeline {
-            features: f,
+            features: n.features,
             ..self.base.pipeline
         };
-        let train = self.traces(f, &self.split.train);
-        let set = pipeline.sequences(&train, train_rot, seed)?;
+        let train = self.traces(n.features, &self.split(n.seed)?.train);
+        let set = pipeline.sequences(&train, train_rot, n.seed)?;
         evaluate::baselines(&set, self.base.train.window, ev)
     }
 
+    /// Network `n` (`loc`) on the test traces of its seed's split, rotated by `rot` drawn
+    /// from `rot_seed`.
     fn evaluate(
         &self,
         loc: &Localizer,
-        f: FeatureSet,
+        n: &Network,
         rot: &RotationSpec,
-        seed: u64,
+        rot_seed: u64,
     ) -> Result<evaluate::Evaluation> {
-        let test = self.traces(f, &self.split.test);
-        evaluate::evaluate(loc, &test, rot, seed, self.base.test_stride)
+        let test = self.traces(n.features, &self.split(n.seed)?.test);
+        evaluate::evaluate(loc, &test, rot, rot_seed, self.base.test_stride)
     }
 
     /// The largest difference of the inv features of the test traces with and without the
@@ -268,10 +280,11 @@ impl<'a> Sweep<'a> {
     fn invariance_diff(
         &self,
         loc: &Localizer,
+        n: &Network,
         ev: &evaluate::Evaluation,
         seed: u64,
     ) -> Result<f64> {
-        let test = self.traces(FeatureSet::Inv, &self.split.test);
+        let test = self.traces(FeatureSet::Inv, &self.split(n.seed)?.test);
         let plain = loc.pipeline().sequences(&test, &RotationSpec::None, seed)?;
         let mut max_diff = 0f64;
         for (a, b) in ev.set.features.iter().zip(&plain.features) {
@@ -410,10 +423,11 @@ impl Sweep<'_> {
         let epochs = trained_metrics(&self.model_job(&t.network)?.1)
             .and_then(|m| m["epochs"].as_u64())
             .map(|e| e as usize);
-        let ev = self.evaluate(loc, f, &t.test_rotation, 1000 + seed)?;
+        let ev = self.evaluate(loc, &t.network, &t.test_rotation, 1000 + seed)?;
         let mut out = Measured::default();
         if f == FeatureSet::Inv && t.sigma > 0.0 {
-            out.invariance_max_diff = Some(self.invariance_diff(loc, &ev, 1000 + seed)?);
+            out.invariance_max_diff =
+                Some(self.invariance_diff(loc, &t.network, &ev, 1000 + seed)?);
         }
         let row = |model: &str, stats: &magcore::metrics::ErrorStats, ci: Option<Interval>| Row {
             scenario: t.scenario.clone(),
@@ -436,7 +450,7 @@ impl Sweep<'_> {
             });
         }
         if t.baseline_rows {
-            let base = self.baselines(f, &t.network.train_rotation, seed, &ev)?;
+            let base = self.baselines(&t.network, &t.network.train_rotation, &ev)?;
             for (name, stats, ci) in [
                 (BASELINES[0], base.knn.as_ref(), base.knn_ci),
                 (BASELINES[1], Some(&base.mean_guess), base.mean_guess_ci),
@@ -455,7 +469,7 @@ impl Sweep<'_> {
         let mut lines = Vec::new();
         for axis in [Axis::X, Axis::Y, Axis::Z, Axis::All] {
             let rot = RotationSpec::Fixed { axis, deg: 88.0 };
-            let ev = self.evaluate(loc, n.features, &rot, n.seed)?;
+            let ev = self.evaluate(loc, n, &rot, n.seed)?;
             lines.push(format!(
                 "{},{},{},88,{},{:.4},{:.4},{:.4},{}",
                 n.arch.name(),

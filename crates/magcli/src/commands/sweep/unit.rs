@@ -164,7 +164,8 @@ impl Sweep<'_> {
         }
         tracing::info!(dir = %dir.display(), resume = job.train.resume, "training");
         let prepared = self.prepared(n.features);
-        let m = train_on(&job, &self.loaded, prepared, &self.split, &dir, true)?;
+        let split = self.split(n.seed)?;
+        let m = train_on(&job, &self.loaded, prepared, &split, &dir, true)?;
         if m["interrupted"].as_bool() == Some(true) {
             return Err(usage(format!(
                 "interrupted while training {}; run the same sweep again to resume",
