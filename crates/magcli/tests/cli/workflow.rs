@@ -76,11 +76,18 @@ fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
         "[survey]\nminutes = 2.0\n",
     );
     let out = shared_dir().join("synth-csl-paths");
-    ok(magcli()
+    let printed = ok(magcli()
         .args(["synth", "--preset", "sim-csl-paths", "--config"])
         .arg(&cfg)
         .arg("--out")
         .arg(&out));
+    // The steady hold's statistics: one line with the trial-to-trial spread of each angle.
+    let printed = String::from_utf8_lossy(&printed.stdout);
+    let hold = printed
+        .lines()
+        .find(|l| l.starts_with("hold over 24 trials"))
+        .unwrap_or_else(|| panic!("no hold line in {printed}"));
+    assert!(hold.contains("trial-to-trial spread"), "{hold}");
     assert!(
         out.join("sim-csl-paths/handheld/magloc-trials.json")
             .exists()
@@ -102,6 +109,57 @@ fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
         assert!(manifest.contains(id), "{id} not in {manifest}");
     }
     assert_eq!(split_of("prep-csl-paths-auto", &[]), manifest);
+}
+
+#[test]
+fn sweep_seeds_redraw_the_split_with_no_trial_in_two_sets() {
+    // The short survey (24 walks: 4 paths x 2 directions x 3 trials) on disk, swept over
+    // two seeds: each seed's network keeps the split it was trained on in its split.json.
+    let cfg = write_file(
+        shared_dir(),
+        "seeds-survey.toml",
+        "[survey]\nminutes = 2.0\n",
+    );
+    let data = shared_dir().join("synth-csl-paths-seeds");
+    ok(magcli()
+        .args(["synth", "--preset", "sim-csl-paths", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&data));
+    let out = shared_dir().join("sweep-seeds");
+    ok(magcli()
+        .args("sweep --scenarios test --sigmas 0 --features inv --seeds 2 --data".split(' '))
+        .arg(data.join("sim-csl-paths"))
+        .arg("--config")
+        .arg(tiny_config(shared_dir()))
+        .arg("--out")
+        .arg(&out));
+    let split_of = |seed: u64| -> serde_json::Value {
+        let dirs: Vec<PathBuf> = std::fs::read_dir(out.join("models"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                name.contains(&format!("-s{seed}-"))
+            })
+            .collect();
+        assert_eq!(dirs.len(), 1, "one network of seed {seed}: {dirs:?}");
+        serde_json::from_str(&std::fs::read_to_string(dirs[0].join("split.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (split_of(0), split_of(1));
+    assert_ne!(a, b, "the two seeds drew the same split");
+    for s in [&a, &b] {
+        let mut seen = std::collections::BTreeSet::new();
+        for part in ["train", "val", "test"] {
+            for id in s[part].as_array().unwrap() {
+                assert!(
+                    seen.insert(id.as_str().unwrap().to_string()),
+                    "{id} twice in {s}"
+                );
+            }
+        }
+        assert_eq!(seen.len(), 24, "{s}");
+    }
 }
 
 #[test]
