@@ -726,6 +726,49 @@ mod tests {
         }
     }
 
+    /// The static field of preset `p` (default seed, as `generate` builds it) at the
+    /// midpoints of its first three corridors, 1.1 m up, and 0.4 m off the first one's axis.
+    fn preset_field_at_points(p: crate::synth::Preset) -> Vec<[u64; 3]> {
+        let cfg = p.config();
+        let seed = p.default_seed();
+        let b = Building::generate(&cfg.name, &cfg.building, &mut crate::synth::stream(seed, 1))
+            .unwrap();
+        let f = Field::new(&cfg.field, &b, &mut crate::synth::stream(seed, 2)).unwrap();
+        let mid = |i: usize, off: f64| {
+            let c = &b.corridors[i];
+            let (a, q) = (b.nodes[c.a], b.nodes[c.b]);
+            Vector3::new(0.5 * (a[0] + q[0]) + off, 0.5 * (a[1] + q[1]) + off, 1.1)
+        };
+        [mid(0, 0.0), mid(1, 0.0), mid(2, 0.0), mid(0, 0.4)]
+            .iter()
+            .map(|x| {
+                let v = f.b_ut(*x);
+                [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn default_field_is_bit_identical_to_the_recorded_one() {
+        // Recorded from the generator before the field levels and fixtures existed
+        // (commit 26c0a15): a change of any bit means the default data changed.
+        const CSL: [[u64; 3]; 4] = [
+            [13845489170822729664, 4626550365102128659, 13855026418986117951],
+            [4613083269770788668, 4626787918007822509, 13856525015452742040],
+            [13828380059073528144, 4627599475472049824, 13856099236328713930],
+            [13845990599448453463, 4626830034293241197, 13854828425059254626],
+        ];
+        const TALBOT: [[u64; 3]; 4] = [
+            [4604381444338051558, 4623144773127091912, 13854077068013041241],
+            [4609211934931269790, 4624082317675777097, 13855131008259156741],
+            [13840056187214959949, 4626742674366053426, 13854161096964685888],
+            [13835082423018227796, 4622018993632254106, 13854146861042863976],
+        ];
+        use crate::synth::Preset;
+        assert_eq!(preset_field_at_points(Preset::SimCsl), CSL);
+        assert_eq!(preset_field_at_points(Preset::SimTalbot), TALBOT);
+    }
+
     #[test]
     fn magnitude_grid_has_the_documented_layout() {
         let (_, f) = field();
