@@ -5,6 +5,10 @@
 //! ceiling-sourced, two length scales) + magnetic dipoles (steel columns as vertical chains,
 //! elevators, stairs, radiators) + optional live loads per session. See
 //! `docs/synthetic-data-physics.md` §3 for the model and its numbers.
+//!
+//! The sources beside the structure (doors and their frames, lockers, filing cabinets,
+//! conduits, floor rebar; [`super::field_sources`]) are off by default, each on its own RNG
+//! stream: the default field is the one of generator version 1, bit for bit.
 use nalgebra::Vector3;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -13,7 +17,15 @@ use serde::{Deserialize, Serialize};
 use super::SimRng;
 use super::building::Building;
 use super::checks::{Checks, within};
+use super::field_sources::{
+    Cabinets, Conduits, Doors, Lockers, Rebar, Sources, Stream, sub_stream,
+};
 use crate::error::Result;
+
+/// True when `v` is its type's default (the sources left out of a written config when off).
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
 
 /// One scale of random harmonic features.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,6 +78,24 @@ pub struct FieldParams {
     pub radiator_moment_am2: [f64; 2],
     /// Live-load moment range, A·m².
     pub live_load_moment_am2: [f64; 2],
+    /// Office doors: hollow-metal frames and some steel leaves along the corridor walls
+    /// (off by default; each source below is left out of a written config while it is at
+    /// its default, so the configs, and the cache names made from them, of generator
+    /// version 1 stay as they were).
+    #[serde(skip_serializing_if = "is_default")]
+    pub doors: Doors,
+    /// Banks of steel lockers recessed into the corridor walls (off by default).
+    #[serde(skip_serializing_if = "is_default")]
+    pub lockers: Lockers,
+    /// Steel filing cabinets in the rooms (off by default).
+    #[serde(skip_serializing_if = "is_default")]
+    pub cabinets: Cabinets,
+    /// Steel conduits above the corridor ceilings (off by default).
+    #[serde(skip_serializing_if = "is_default")]
+    pub conduits: Conduits,
+    /// Reinforcing steel of the floor slab (off by default).
+    #[serde(skip_serializing_if = "is_default")]
+    pub rebar: Rebar,
 }
 
 impl Default for FieldParams {
@@ -96,6 +126,11 @@ impl Default for FieldParams {
             stair_moment_am2: [100.0, 300.0],
             radiator_moment_am2: [5.0, 50.0],
             live_load_moment_am2: [10.0, 100.0],
+            doors: Doors::default(),
+            lockers: Lockers::default(),
+            cabinets: Cabinets::default(),
+            conduits: Conduits::default(),
+            rebar: Rebar::default(),
         }
     }
 }
@@ -149,7 +184,18 @@ impl FieldParams {
                 return check.bad(k, "must be [min, max] with 0 <= min <= max <= 1e5 A·m²");
             }
         }
-        Ok(())
+        self.sources().validate()
+    }
+
+    /// The settings of the sources beside the structure.
+    pub(crate) fn sources(&self) -> Sources<'_> {
+        Sources {
+            doors: &self.doors,
+            lockers: &self.lockers,
+            cabinets: &self.cabinets,
+            conduits: &self.conduits,
+            rebar: &self.rebar,
+        }
     }
 }
 
@@ -254,64 +300,115 @@ fn uniform(rng: &mut SimRng, r: [f64; 2]) -> f64 {
     r[0] + (r[1] - r[0]) * rng.random::<f64>()
 }
 
+/// The inclination factor F_I = cos²I/4 + sin²I/2 of the Earth field `b0` (physics notes
+/// §3a: Var(δ|B|) = a²κ²·F_I per feature).
+fn inclination_factor(b0: Vector3<f64>) -> f64 {
+    // Inclination: sin I = -Bz/|B| (down component over total).
+    let sin_i = (-b0.z / b0.norm().max(1e-9)).clamp(-1.0, 1.0);
+    (1.0 - sin_i * sin_i) / 4.0 + sin_i * sin_i / 2.0
+}
+
+/// `scale.count` random harmonic features of length scale `scale.length_m` aiming at σ|B|
+/// `sigma` (before calibration), a fraction `ceiling_fraction` of them ceiling-sourced;
+/// wavenumbers below `k_min` are redrawn.
+fn scale_features(
+    scale: &FeatureScale,
+    sigma: f64,
+    ceiling_fraction: f64,
+    k_min: f64,
+    f_i: f64,
+    rng: &mut SimRng,
+) -> Vec<Feature> {
+    let n = scale.count;
+    let mut features = Vec::with_capacity(n);
+    while features.len() < n {
+        let kx = gauss(rng) / scale.length_m;
+        let ky = gauss(rng) / scale.length_m;
+        let kappa = kx.hypot(ky);
+        if kappa < k_min {
+            continue;
+        }
+        let phase = rng.random::<f64>() * std::f64::consts::TAU;
+        let ceiling = rng.random::<f64>() < ceiling_fraction;
+        let a = sigma / (kappa * (n as f64 * f_i).sqrt());
+        let (decay, sz) = if ceiling {
+            (kappa, -1.0)
+        } else {
+            (-kappa, 1.0)
+        };
+        features.push(Feature {
+            kx,
+            ky,
+            decay,
+            phase,
+            ax: a * kx,
+            ay: a * ky,
+            az: sz * a * kappa,
+            a,
+        });
+    }
+    features
+}
+
+/// The shortest wavenumber of a feature in `building`: longer waves belong in the offset.
+fn k_min(building: &Building) -> f64 {
+    let l_building = building.footprint_m[0].max(building.footprint_m[1]);
+    2.0 * std::f64::consts::PI / l_building
+}
+
 /// The random harmonic features of both scales (coarse σ jittered per seed), each scale
 /// calibrated along the corridors when [`FieldParams::calibrate_sigma`] is set.
 fn harmonic_features(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Vec<Feature> {
     let b0 = Vector3::from(params.b0_enu_ut);
     let b0n = b0.norm().max(1e-9);
-    // Inclination: sin I = -Bz/|B| (down component over total).
-    let sin_i = (-b0.z / b0n).clamp(-1.0, 1.0);
-    let f_i = (1.0 - sin_i * sin_i) / 4.0 + sin_i * sin_i / 2.0;
-    let l_building = building.footprint_m[0].max(building.footprint_m[1]);
-    let k_min = 2.0 * std::f64::consts::PI / l_building;
+    let f_i = inclination_factor(b0);
+    let k_min = k_min(building);
     let jitter = (2.0 * rng.random::<f64>() - 1.0) * params.sigma_jitter_ut;
     let mut features = Vec::new();
     for (scale, sigma) in [
         (&params.coarse, params.coarse.sigma_ut + jitter),
         (&params.fine, params.fine.sigma_ut),
     ] {
-        let n = scale.count;
-        if n == 0 {
+        if scale.count == 0 {
             continue;
         }
-        let first = features.len();
-        let mut made = 0;
-        while made < n {
-            let kx = gauss(rng) / scale.length_m;
-            let ky = gauss(rng) / scale.length_m;
-            let kappa = kx.hypot(ky);
-            if kappa < k_min {
-                continue;
-            }
-            let phase = rng.random::<f64>() * std::f64::consts::TAU;
-            let ceiling = rng.random::<f64>() < params.ceiling_fraction;
-            let a = sigma / (kappa * (n as f64 * f_i).sqrt());
-            let (decay, sz) = if ceiling {
-                (kappa, -1.0)
-            } else {
-                (-kappa, 1.0)
-            };
-            features.push(Feature {
-                kx,
-                ky,
-                decay,
-                phase,
-                ax: a * kx,
-                ay: a * ky,
-                az: sz * a * kappa,
-                a,
-            });
-            made += 1;
-        }
+        let mut made = scale_features(scale, sigma, params.ceiling_fraction, k_min, f_i, rng);
         if params.calibrate_sigma {
-            calibrate(
-                &mut features[first..],
-                sigma,
-                building,
-                b0 / b0n,
-                params.z_ref_m,
-            );
+            calibrate(&mut made, sigma, building, b0 / b0n, params.z_ref_m);
         }
+        features.append(&mut made);
+    }
+    features
+}
+
+/// The floor rebar's features ([`FieldParams::rebar`], all floor-sourced), from their own
+/// stream derived from `base`: σ|B| = `rebar.sigma_ut` at `rebar.z_ref_m` (calibrated there
+/// when [`FieldParams::calibrate_sigma`] is set), re-referenced to the field's `z_ref_m`.
+fn rebar_features(params: &FieldParams, building: &Building, base: &SimRng) -> Vec<Feature> {
+    let r = &params.rebar;
+    if r.count == 0 {
+        return Vec::new();
+    }
+    let b0 = Vector3::from(params.b0_enu_ut);
+    let scale = FeatureScale {
+        length_m: r.length_m,
+        sigma_ut: r.sigma_ut,
+        count: r.count,
+    };
+    let rng = &mut sub_stream(base, Stream::Rebar);
+    let f_i = inclination_factor(b0);
+    let mut features = scale_features(&scale, r.sigma_ut, 0.0, k_min(building), f_i, rng);
+    if params.calibrate_sigma {
+        let b0_hat = b0 / b0.norm().max(1e-9);
+        calibrate(&mut features, r.sigma_ut, building, b0_hat, r.z_ref_m);
+    }
+    // E = exp(decay·(z - z_r)) = exp(decay·(z - z_ref))·exp(decay·(z_ref - z_r)).
+    for f in &mut features {
+        let k = (f.decay * (params.z_ref_m - r.z_ref_m)).exp();
+        f.ax *= k;
+        f.ay *= k;
+        f.az *= k;
+        f.a *= k;
     }
     features
 }
@@ -382,11 +479,16 @@ fn live_load_dipoles(session: &[[f64; 2]], range: [f64; 2], rng: &mut SimRng) ->
 impl Field {
     /// Builds the field of `building` from `params` with `rng` (draws in this order: the
     /// harmonic features, the building offset, the columns, elevators, stairs, radiators,
-    /// then the live loads).
+    /// then the live loads). The sources of [`super::field_sources`] (doors, lockers,
+    /// cabinets, conduits, rebar) draw from streams derived from `rng`'s state on entry,
+    /// without advancing it; their dipoles follow the radiators', their features the fine
+    /// ones.
     pub fn new(params: &FieldParams, building: &Building, rng: &mut SimRng) -> Result<Field> {
         params.validate()?;
+        let base = rng.clone();
         let b0 = Vector3::from(params.b0_enu_ut);
-        let features = harmonic_features(params, building, rng);
+        let mut features = harmonic_features(params, building, rng);
+        features.extend(rebar_features(params, building, &base));
         let offset = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * params.offset_sigma_ut;
         let mut dipoles = column_dipoles(params, building, rng);
         for e in &building.elevators {
@@ -412,6 +514,7 @@ impl Field {
                 [0.4, 0.4],
             ));
         }
+        dipoles.extend(params.sources().dipoles(building, b0, &base));
         let live = building
             .live_loads
             .iter()
@@ -432,12 +535,19 @@ impl Field {
         self.b0
     }
 
+    /// Reference height of the harmonic features (the hand height their σ is set at),
+    /// metres ([`FieldParams::z_ref_m`]).
+    pub fn z_ref_m(&self) -> f64 {
+        self.z_ref
+    }
+
     /// Number of harmonic features and of static dipoles.
     pub fn sizes(&self) -> (usize, usize) {
         (self.features.len(), self.dipoles.len())
     }
 
-    /// Static dipoles (columns, elevators, stairs, radiators).
+    /// Static dipoles (columns, elevators, stairs, radiators, then the doors, lockers,
+    /// cabinets and conduits when they are on).
     pub fn dipoles(&self) -> &[Dipole] {
         &self.dipoles
     }
@@ -753,20 +863,166 @@ mod tests {
         // Recorded from the generator before the field levels and fixtures existed
         // (commit 26c0a15): a change of any bit means the default data changed.
         const CSL: [[u64; 3]; 4] = [
-            [13845489170822729664, 4626550365102128659, 13855026418986117951],
-            [4613083269770788668, 4626787918007822509, 13856525015452742040],
-            [13828380059073528144, 4627599475472049824, 13856099236328713930],
-            [13845990599448453463, 4626830034293241197, 13854828425059254626],
+            [
+                13845489170822729664,
+                4626550365102128659,
+                13855026418986117951,
+            ],
+            [
+                4613083269770788668,
+                4626787918007822509,
+                13856525015452742040,
+            ],
+            [
+                13828380059073528144,
+                4627599475472049824,
+                13856099236328713930,
+            ],
+            [
+                13845990599448453463,
+                4626830034293241197,
+                13854828425059254626,
+            ],
         ];
         const TALBOT: [[u64; 3]; 4] = [
-            [4604381444338051558, 4623144773127091912, 13854077068013041241],
-            [4609211934931269790, 4624082317675777097, 13855131008259156741],
-            [13840056187214959949, 4626742674366053426, 13854161096964685888],
-            [13835082423018227796, 4622018993632254106, 13854146861042863976],
+            [
+                4604381444338051558,
+                4623144773127091912,
+                13854077068013041241,
+            ],
+            [
+                4609211934931269790,
+                4624082317675777097,
+                13855131008259156741,
+            ],
+            [
+                13840056187214959949,
+                4626742674366053426,
+                13854161096964685888,
+            ],
+            [
+                13835082423018227796,
+                4622018993632254106,
+                13854146861042863976,
+            ],
         ];
         use crate::synth::Preset;
         assert_eq!(preset_field_at_points(Preset::SimCsl), CSL);
         assert_eq!(preset_field_at_points(Preset::SimTalbot), TALBOT);
+    }
+
+    /// Every source of the field sources module on, in the default test building.
+    fn field_with_sources() -> (Building, Field, FieldParams) {
+        let mut params = FieldParams::default();
+        params.doors.spacing_m = 3.0;
+        params.doors.steel_leaf_fraction = 1.0;
+        params.lockers.spacing_m = 15.0;
+        params.cabinets.spacing_m = 3.0;
+        params.conduits.fraction = 1.0;
+        params.rebar.count = 256;
+        let mut rng = SimRng::seed_from_u64(11);
+        let b = Building::generate("t", &BuildingParams::default(), &mut rng).unwrap();
+        let f = Field::new(&params, &b, &mut rng).unwrap();
+        (b, f, params)
+    }
+
+    #[test]
+    fn sources_leave_the_default_draws_and_add_their_own_after_them() {
+        let (_, plain) = field();
+        let (_, with, params) = field_with_sources();
+        assert_eq!(plain.offset, with.offset);
+        assert_eq!(&with.features[..plain.features.len()], &plain.features[..]);
+        assert_eq!(
+            with.features.len(),
+            plain.features.len() + params.rebar.count
+        );
+        assert_eq!(&with.dipoles[..plain.dipoles.len()], &plain.dipoles[..]);
+        assert!(with.dipoles.len() > plain.dipoles.len() + 500);
+    }
+
+    #[test]
+    fn fields_with_every_source_are_curl_and_divergence_free() {
+        let (_, f, _) = field_with_sources();
+        let mut tested = 0;
+        for p in points() {
+            // Features: h = 1e-4 m, as the rebar's third derivatives (ℓ 0.32 m) are large.
+            let (div, curl) = div_curl(&jacobian(|q| f.features_ut(&q), p, 1e-4));
+            assert!(
+                div < 1e-4 && curl < 1e-4,
+                "features: div {div} curl {curl} µT/m"
+            );
+            let r = f.min_dipole_distance(p);
+            if r < 0.3 {
+                continue;
+            }
+            let jac = jacobian(|q| f.dipoles_ut(&q, f.dipoles()), p, 1e-3 * r);
+            let scale = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+            let (div, curl) = div_curl(&jac);
+            assert!(
+                div < 1e-5 * scale && curl < 1e-5 * scale,
+                "dipoles: div {div} curl {curl}"
+            );
+            tested += 1;
+        }
+        assert!(tested > 20);
+    }
+
+    #[test]
+    fn rebar_has_its_sigma_at_its_reference_height_and_decays_above_it() {
+        let b = Building::for_tests(4);
+        let params = FieldParams {
+            rebar: Rebar {
+                count: 256,
+                ..Rebar::default()
+            },
+            ..FieldParams::default()
+        };
+        let f = Field::new(&params, &b, &mut SimRng::seed_from_u64(5)).unwrap();
+        let rebar = Field {
+            features: f.features[f.features.len() - 256..].to_vec(),
+            ..f.clone()
+        };
+        let bhat = f.earth_ut().normalize();
+        let sd_at = |z: f64| {
+            let mut vals = Vec::new();
+            for c in &b.corridors {
+                let (p, q) = (b.nodes[c.a], b.nodes[c.b]);
+                for i in 0..200 {
+                    let u = (i as f64 + 0.5) / 200.0;
+                    let x = Vector3::new(p[0] + u * (q[0] - p[0]), p[1] + u * (q[1] - p[1]), z);
+                    vals.push(bhat.dot(&rebar.features_ut(&x)));
+                }
+            }
+            let m = vals.iter().sum::<f64>() / vals.len() as f64;
+            (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / vals.len() as f64).sqrt()
+        };
+        let (low, hand) = (sd_at(0.3), sd_at(1.1));
+        assert!((low / 12.5 - 1.0).abs() < 0.05, "σ {low} µT at 0.3 m");
+        // exp(-κ·0.8 m) with κ ~ 1/0.32 m: mostly gone at hand height (physics notes §2).
+        assert!(hand < 0.3 * low && hand > 0.0, "σ {hand} µT at 1.1 m");
+    }
+
+    #[test]
+    fn configs_without_source_tables_parse_and_the_default_writes_none() {
+        let text = "[field]\nz_ref_m = 1.1\ncolumn_segments = 12\n";
+        let cfg = crate::synth::SynthConfig::from_toml_str(text, "old.toml").unwrap();
+        assert_eq!(cfg.field, FieldParams::default());
+        let written = crate::synth::SynthConfig::default().to_toml();
+        for key in ["doors", "lockers", "cabinets", "conduits", "rebar"] {
+            assert!(!written.contains(key), "{key} in\n{written}");
+        }
+        let text = "[field.doors]\nspacing_m = 4.0\n[field.rebar]\ncount = 256\n";
+        let cfg = crate::synth::SynthConfig::from_toml_str(text, "new.toml").unwrap();
+        assert_eq!(cfg.field.doors.spacing_m, 4.0);
+        assert_eq!(
+            cfg.field.doors.leaf_moment_am2,
+            Doors::default().leaf_moment_am2
+        );
+        assert_eq!(cfg.field.rebar.count, 256);
+        let typo = crate::synth::SynthConfig::from_toml_str("[field.doors]\nspace = 4\n", "x");
+        crate::testing::err_containing(typo, &["space", "line 2"]);
+        let bad = crate::synth::SynthConfig::from_toml_str("[field.rebar]\nz_ref_m = 4.0\n", "x");
+        crate::testing::err_containing(bad, &["field.rebar.z_ref_m", "must be 0-3 m"]);
     }
 
     #[test]
