@@ -7,7 +7,7 @@
 //! |---|---|---|---|
 //! | two Hangzhou malls, 14 floors, hand-held [S6] | hand (1.0-1.3 m) | 5.4-8.2 µT | 3.6-5.4 m (±30 %) |
 //! | Aalto lab, wheeled robot, Solin et al. [S5] | about 0.3 m | 12.5 µT | 0.45 m |
-//! | today's default field (`today`) | 1.1 m | 4.8-6.4 µT | 3.2-3.3 m |
+//! | today's default field (`today`), along the walks | 1.1 m | 4.8-6.4 µT | 3.2-3.3 m |
 //!
 //! The levels add the sources of [`super::field_sources`] (their moments and placements are
 //! documented there), each level rougher than the one before; `docs/synthetic-buildings.md`

@@ -30,7 +30,7 @@
 //! both walls of every corridor except the facade side of perimeter corridors, never inside a
 //! corridor and at least [`WALL_DEPTH_M`] behind its wall, so a phone (at least 0.2 m from a
 //! wall, `synth/walk.rs`) stays 0.3 m from every dipole (§3b). Doors: one per room, rooms
-//! about half a 6.5-8 m column bay wide (§8); frames at every door; lockers in banks recessed
+//! about half a 6.5-8 m column bay wide (§8-9); frames at every door; lockers in banks recessed
 //! into the corridor wall; cabinets in the rooms; conduits above a suspended corridor
 //! ceiling. Floor rebar: the short length scale measured 0.3 m above a floor (§2, [S5]:
 //! 1/e of |B| at 0.45 m, i.e. ℓ ≈ 0.32 m, σ|B| 12.5 µT), decaying upwards as exp(-κ·Δz) (§3a).
@@ -91,6 +91,23 @@ fn check_spacing(check: &Checks, key: &str, v: f64, low: f64, high: f64) -> Resu
 
 /// Office doors along the corridor walls: a hollow-metal frame at every door and, at a
 /// fraction of them, a hollow-metal leaf (moments in the module docs).
+///
+/// ```
+/// use magcore::synth::{Preset, SynthConfig, generate};
+/// let base = Preset::SimCsl.config();
+/// let text = "walks = 1\nwalk_duration_s = [5.0, 5.0]\n[field.doors]\nspacing_m = 4.0\n";
+/// let cfg = SynthConfig::from_toml_over(&base, text, "doors.toml").unwrap();
+/// let seed = Preset::SimCsl.default_seed();
+/// let mut plain = base.clone();
+/// (plain.walks, plain.walk_duration_s) = (1, [5.0, 5.0]);
+/// let (with, without) = (generate(&cfg, seed).unwrap(), generate(&plain, seed).unwrap());
+/// // The default dipoles come first, unchanged; each door adds two jambs of 4 dipoles,
+/// // and 3 more when its leaf is steel (30 % of them).
+/// let n = without.field.dipoles().len();
+/// assert_eq!(&with.field.dipoles()[..n], without.field.dipoles());
+/// let extra = with.field.dipoles().len() - n;
+/// assert!(extra > 8 * 20, "{extra} dipoles");
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Doors {
