@@ -2,24 +2,15 @@
 //! ([`Pose`], [`HandHeldParams`]), its slow drifts and re-grips. The step-synchronous
 //! wobble and the heading follow the walk in `walk`.
 use rand::RngExt;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
 use super::checks::{Checks, within};
-use super::walk::WalkParams;
+use super::random::{gauss, uniform};
 use crate::error::Result;
 
 /// Degrees to radians.
 pub(super) const DEG: f64 = std::f64::consts::PI / 180.0;
-
-pub(super) fn gauss(rng: &mut SimRng) -> f64 {
-    StandardNormal.sample(rng)
-}
-
-pub(super) fn uniform(rng: &mut SimRng, a: f64, b: f64) -> f64 {
-    a + (b - a) * rng.random::<f64>()
-}
 
 /// Minimum-jerk ramp from 0 (x <= 0) to 1 (x >= 1).
 pub(super) fn ramp(x: f64) -> f64 {
@@ -44,7 +35,7 @@ pub enum Pose {
 /// The attitude of [`Pose::HandHeld`]: a person holding the phone in front of them, screen
 /// up, top edge raised. Pitch (top edge up from level) and roll are drawn once per walk, then
 /// drift slowly within it, and the phone rolls with the body's sway at the stride frequency
-/// on top of the common wobble ([`WalkParams::roll_wobble_deg`]).
+/// on top of the common wobble (`WalkParams::roll_wobble_deg`).
 ///
 /// Assumptions (no measurement of a free hand-held hold was reachable): the mean pitch is
 /// the reading pose's 30° (head flexion 31-38° while browsing and texting [S14]); the
@@ -191,26 +182,27 @@ impl Regrip {
     }
 }
 
-/// Re-grips after the start: each pulse is two tilt changes (away and back), so pulses come
-/// at half of [`WalkParams::regrips_per_min`].
-pub(super) fn regrips(p: &WalkParams, duration: f64, rng: &mut SimRng) -> Vec<Regrip> {
+/// Re-grips from `from_s` (the end of the start) to `duration`, s: each pulse is two tilt
+/// changes (away and back), so pulses come at half of `per_min` (the walk's
+/// `regrips_per_min`).
+pub(super) fn regrips(per_min: f64, from_s: f64, duration: f64, rng: &mut SimRng) -> Vec<Regrip> {
     let tau = std::f64::consts::TAU;
     let mut regrips = Vec::new();
-    let rate = p.regrips_per_min / 60.0 / 2.0;
+    let rate = per_min / 60.0 / 2.0;
     if rate > 0.0 {
-        let mut t = p.stand_s + p.start_ramp_s;
+        let mut t = from_s;
         loop {
             t += -(1.0 - rng.random::<f64>()).ln() / rate;
             if t >= duration {
                 break;
             }
-            let mag = uniform(rng, 10.0, 16.0) * DEG;
+            let mag = uniform(rng, [10.0, 16.0]) * DEG;
             let beta = tau * rng.random::<f64>();
             let g = Regrip {
                 t0: t,
-                rise: uniform(rng, 0.5, 1.0),
-                hold: uniform(rng, 1.0, 3.0),
-                fall: uniform(rng, 0.5, 1.0),
+                rise: uniform(rng, [0.5, 1.0]),
+                hold: uniform(rng, [1.0, 3.0]),
+                fall: uniform(rng, [0.5, 1.0]),
                 pitch: mag * beta.cos(),
                 roll: mag * beta.sin(),
             };

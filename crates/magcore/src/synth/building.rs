@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SimRng;
 use super::checks::{Checks, within};
+use super::random::uniform;
 use crate::error::Result;
 use crate::geometry::distance;
 
@@ -176,10 +177,6 @@ pub(crate) fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f
     ((p[0] - cx).hypot(p[1] - cy), u)
 }
 
-fn uniform(rng: &mut SimRng, a: f64, b: f64) -> f64 {
-    a + (b - a) * rng.random::<f64>()
-}
-
 impl Building {
     /// Generates a building from `params` with `rng` (deterministic for a given RNG state).
     pub fn generate(name: &str, params: &BuildingParams, rng: &mut SimRng) -> Result<Building> {
@@ -194,7 +191,7 @@ impl Building {
                     if i == 0 || i + 1 == n {
                         base
                     } else {
-                        base + uniform(rng, -1.0, 1.0) * params.line_jitter_m
+                        base + uniform(rng, [-1.0, 1.0]) * params.line_jitter_m
                     }
                 })
                 .collect()
@@ -256,7 +253,7 @@ impl Building {
         for (e, &(a, b, _)) in edges.iter().enumerate() {
             if alive[e] {
                 let width_m = (params.corridor_width_m
-                    + uniform(rng, -1.0, 1.0) * params.width_jitter_m)
+                    + uniform(rng, [-1.0, 1.0]) * params.width_jitter_m)
                     .clamp(1.8, 3.0);
                 corridors.push(Corridor { a, b, width_m });
             }
@@ -344,7 +341,7 @@ impl Building {
         let off = params.column_wall_offset_m;
         // Columns on a regular grid, pushed out of corridors into the walls.
         let g = params.column_grid_m;
-        let (gx0, gy0) = (uniform(rng, 0.0, g), uniform(rng, 0.0, g));
+        let (gx0, gy0) = (uniform(rng, [0.0, g]), uniform(rng, [0.0, g]));
         let mut x = gx0;
         while x < w {
             let mut y = gy0;
@@ -374,7 +371,8 @@ impl Building {
                 for _try in 0..100 {
                     let c = &self.corridors[rng.random_range(0..self.corridors.len())];
                     let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                    let p = self.beside(c, uniform(rng, 0.25, 0.75), side, 0.5 * c.width_m + extra);
+                    let p =
+                        self.beside(c, uniform(rng, [0.25, 0.75]), side, 0.5 * c.width_m + extra);
                     let inside = p[0] > 0.0 && p[0] < w && p[1] > 0.0 && p[1] < h;
                     let apart = out.iter().all(|q| distance(*q, p) > 4.0);
                     if inside && apart && self.wall_distance(p) >= extra - 1e-9 {
@@ -431,7 +429,7 @@ impl Building {
                         .map(|_| {
                             let c = &self.corridors[rng.random_range(0..self.corridors.len())];
                             let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                            self.beside(c, uniform(rng, 0.15, 0.85), side, 0.5 * c.width_m - 0.15)
+                            self.beside(c, uniform(rng, [0.15, 0.85]), side, 0.5 * c.width_m - 0.15)
                         })
                         .collect()
                 })

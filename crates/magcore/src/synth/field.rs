@@ -11,7 +11,6 @@
 //! stream: the default field is the one of generator version 1, bit for bit.
 use nalgebra::Vector3;
 use rand::RngExt;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
@@ -20,6 +19,7 @@ use super::checks::{Checks, within};
 use super::field_sources::{
     Cabinets, Conduits, Doors, Lockers, Rebar, Sources, Stream, sub_stream,
 };
+use super::random::{gauss, uniform};
 use crate::error::Result;
 
 /// True when `v` is its type's default (the sources left out of a written config when off).
@@ -290,14 +290,6 @@ pub struct Field {
     features: Vec<Feature>,
     dipoles: Vec<Dipole>,
     live: Vec<Vec<Dipole>>,
-}
-
-fn gauss(rng: &mut SimRng) -> f64 {
-    StandardNormal.sample(rng)
-}
-
-fn uniform(rng: &mut SimRng, r: [f64; 2]) -> f64 {
-    r[0] + (r[1] - r[0]) * rng.random::<f64>()
 }
 
 /// The inclination factor F_I = cos²I/4 + sin²I/2 of the Earth field `b0` (physics notes

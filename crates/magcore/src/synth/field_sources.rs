@@ -36,13 +36,13 @@
 //! 1/e of |B| at 0.45 m, i.e. ℓ ≈ 0.32 m, σ|B| 12.5 µT), decaying upwards as exp(-κ·Δz) (§3a).
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
 use super::building::{Building, Corridor, segment_distance};
 use super::checks::{Checks, within};
 use super::field::Dipole;
+use super::random::{gauss3, uniform};
 use crate::error::Result;
 use crate::geometry::distance;
 
@@ -544,15 +544,6 @@ fn stack(
             moment: Vector3::new(0.0, 0.0, -m / n as f64) + gauss3(rng) * rem,
         });
     }
-}
-
-fn gauss3(rng: &mut SimRng) -> Vector3<f64> {
-    let mut g = || -> f64 { StandardNormal.sample(rng) };
-    Vector3::new(g(), g(), g())
-}
-
-fn uniform(rng: &mut SimRng, r: [f64; 2]) -> f64 {
-    r[0] + (r[1] - r[0]) * rng.random::<f64>()
 }
 
 #[cfg(test)]

@@ -33,7 +33,7 @@
 //! assert_eq!(data.traces[0].len(), 500);
 //! ```
 use nalgebra::Vector3;
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 
 use crate::error::{Error, Result};
 use crate::trace::{Trace, TraceMeta};
@@ -50,6 +50,7 @@ pub mod field_stats;
 pub mod hold;
 pub mod magpie_writer;
 pub mod presets;
+mod random;
 mod route;
 pub mod sensor;
 pub mod survey;
@@ -75,8 +76,8 @@ pub const GENERATOR_VERSION: u32 = 1;
 /// Output sample rate, Hz.
 pub const RATE_HZ: f64 = 50.0;
 
-/// The random generator used throughout the simulator (seeded with `seed_from_u64`).
-pub type SimRng = rand_pcg::Pcg64Mcg;
+pub use random::SimRng;
+pub(crate) use random::stream;
 
 /// A generated data set.
 #[derive(Debug, Clone)]
@@ -98,11 +99,6 @@ impl SynthData {
     pub fn field(&self) -> &Field {
         &self.field
     }
-}
-
-/// Independent RNG stream `k` of `seed`.
-fn stream(seed: u64, k: u64) -> SimRng {
-    SimRng::seed_from_u64(seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17))
 }
 
 /// Generates the data set of `cfg` with `seed` (deterministic: same inputs, same data).

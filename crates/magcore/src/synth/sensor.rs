@@ -1,10 +1,10 @@
 //! Smartphone sensor errors (docs/synthetic-data-physics.md §6): magnetometer soft and hard
 //! iron, noise and quantization; accelerometer and gyroscope noise, bias and quantization.
 use nalgebra::{Matrix3, Vector3};
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
+use super::random::gauss3;
 use crate::error::{Error, Result};
 
 /// Magnetometer error parameters.
@@ -111,15 +111,6 @@ pub struct SensorModel {
     gyro_bias: Vector3<f64>,
 }
 
-fn gauss3(rng: &mut SimRng, sd: f64) -> Vector3<f64> {
-    let mut v = Vector3::zeros();
-    for x in v.iter_mut() {
-        let z: f64 = StandardNormal.sample(rng);
-        *x = sd * z;
-    }
-    v
-}
-
 fn quantize(v: Vector3<f64>, lsb: f64) -> Vector3<f64> {
     if lsb > 0.0 {
         v.map(|x| (x / lsb).round() * lsb)
@@ -141,8 +132,8 @@ impl SensorModel {
         };
         if !ideal {
             let sd = params.mag.soft_iron_sd;
-            let d = gauss3(rng, sd);
-            let o = gauss3(rng, sd);
+            let d = gauss3(rng) * sd;
+            let o = gauss3(rng) * sd;
             m.soft_iron = Matrix3::new(
                 1.0 + d.x,
                 o.x,
@@ -154,9 +145,9 @@ impl SensorModel {
                 o.z,
                 1.0 + d.z,
             );
-            m.hard_iron_ut = gauss3(rng, params.mag.hard_iron_sd_ut);
-            m.acc_bias = gauss3(rng, params.acc.bias_sd);
-            m.gyro_bias = gauss3(rng, params.gyro.bias_sd);
+            m.hard_iron_ut = gauss3(rng) * params.mag.hard_iron_sd_ut;
+            m.acc_bias = gauss3(rng) * params.acc.bias_sd;
+            m.gyro_bias = gauss3(rng) * params.gyro.bias_sd;
         }
         m
     }
@@ -168,7 +159,7 @@ impl SensorModel {
         }
         let p = &self.params.mag;
         quantize(
-            self.soft_iron * b_device_ut + self.hard_iron_ut + gauss3(rng, p.noise_ut),
+            self.soft_iron * b_device_ut + self.hard_iron_ut + gauss3(rng) * p.noise_ut,
             p.lsb_ut,
         )
     }
@@ -179,7 +170,7 @@ impl SensorModel {
             return f_ms2;
         }
         let p = &self.params.acc;
-        quantize(f_ms2 + self.acc_bias + gauss3(rng, p.noise), p.lsb)
+        quantize(f_ms2 + self.acc_bias + gauss3(rng) * p.noise, p.lsb)
     }
 
     /// Gyroscope reading for the true body rate (device frame), rad/s.
@@ -188,7 +179,7 @@ impl SensorModel {
             return w_rads;
         }
         let p = &self.params.gyro;
-        quantize(w_rads + self.gyro_bias + gauss3(rng, p.noise), p.lsb)
+        quantize(w_rads + self.gyro_bias + gauss3(rng) * p.noise, p.lsb)
     }
 }
 

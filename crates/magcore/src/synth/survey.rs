@@ -9,9 +9,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
-use super::attitude::{DEG, gauss};
+use super::attitude::DEG;
 use super::building::Building;
 use super::checks::{Checks, within};
+use super::random::gauss;
 use super::route::survey_paths;
 use super::sensor::{SensorModel, SensorParams};
 use super::walk::{STOP_M, WalkParams};

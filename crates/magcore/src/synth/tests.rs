@@ -332,7 +332,11 @@ fn inertial_magnitudes_look_like_a_hand_held_phone() {
 
 /// A small survey of the `sim-csl-paths` building: short paths, few minutes.
 fn small_survey() -> SynthConfig {
-    let mut cfg = Preset::SimCslPaths.config();
+    small_survey_of(Preset::SimCslPaths)
+}
+
+fn small_survey_of(preset: Preset) -> SynthConfig {
+    let mut cfg = preset.config();
     cfg.survey = Some(SurveyParams {
         minutes: 3.0,
         path_length_m: [20.0, 30.0],
@@ -469,7 +473,7 @@ fn sd(v: &[f64]) -> f64 {
 
 #[test]
 fn hand_held_pitch_and_roll_vary_by_tens_of_degrees() {
-    let cfg = small_survey();
+    let cfg = small_survey_of(Preset::SimCslPathsHandheld);
     let hh = &cfg.walk.hand_held;
     let (pitch, roll) = tilts_from_accelerometer(&generate(&cfg, 5).unwrap());
     let mean = pitch.iter().sum::<f64>() / pitch.len() as f64;

@@ -11,11 +11,10 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::SimRng;
-use super::attitude::{
-    DEG, HandDrift, HandHeldParams, Pose, Regrip, SmoothNoise, gauss, ramp, regrips, uniform,
-};
+use super::attitude::{DEG, HandDrift, HandHeldParams, Pose, Regrip, SmoothNoise, ramp, regrips};
 use super::building::Building;
 use super::checks::{Checks, within};
+use super::random::{gauss, uniform};
 use super::route::{CentreLine, route};
 use crate::error::{Error, Result};
 
@@ -210,7 +209,7 @@ pub fn simulate(
     );
     let speed = SpeedProfile::new(&line, v_cruise, p);
     let gait = Gait::draw(building, p, f, None, rng);
-    let regrips = regrips(p, duration, rng);
+    let regrips = regrips(p.regrips_per_min, p.stand_s + p.start_ramp_s, duration, rng);
     let (pos, att) = trajectory(
         &line,
         &speed,
@@ -261,7 +260,7 @@ pub fn simulate_path(
     let walking_s: f64 = speed.v.iter().map(|v| SpeedProfile::DS / v.max(0.1)).sum();
     let duration = p.stand_s + p.start_ramp_s + walking_s + 10.0 * STOP_M / v_cruise;
     let gait = Gait::draw(building, p, f, heading_offset_rad, rng);
-    let regrips = regrips(p, duration, rng);
+    let regrips = regrips(p.regrips_per_min, p.stand_s + p.start_ramp_s, duration, rng);
     let max = (duration / H).ceil() as usize + 2;
     let (pos, att) = trajectory(&line, &speed, &gait, &regrips, p, Length::PathEnd(max), rng);
     let n_out = pos.len().saturating_sub(2) / 2;
@@ -394,7 +393,7 @@ impl Gait {
         let d_max = (0.5 * w_min - 0.3 * p.corner_radius_m - 0.2 - p.sway_m).max(0.0);
         let z_hand = p.z_hand_m
             + (p.z_hand_sd_m * gauss(rng)).clamp(-2.0 * p.z_hand_sd_m, 2.0 * p.z_hand_sd_m);
-        let a_z = (p.bounce_ms2 * uniform(rng, 0.8, 1.2)) / (tau * f).powi(2);
+        let a_z = (p.bounce_ms2 * uniform(rng, [0.8, 1.2])) / (tau * f).powi(2);
         let [ph_l, ph_2, ph_f, ph_p, ph_r, ph_y] = [(); 6].map(|_| tau * rng.random::<f64>());
         let lat0 = p.lateral_sd_m * gauss(rng);
         let (pitch0, roll0) = match p.pose {
@@ -415,7 +414,7 @@ impl Gait {
             _ => p.roll_wobble_deg,
         };
         let amp = |rms: f64, rng: &mut SimRng| {
-            rms * DEG * std::f64::consts::SQRT_2 * uniform(rng, 0.7, 1.3)
+            rms * DEG * std::f64::consts::SQRT_2 * uniform(rng, [0.7, 1.3])
         };
         let a_p = amp(p.pitch_wobble_deg, rng);
         let a_r = amp(roll_rms, rng);

@@ -6,8 +6,9 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::bad_input;
-use super::filter::{FilterOutput, OffsetPrior, ParticleConfig, WindowFix, run};
-use super::likelihood::FieldModel;
+use super::config::FieldModel;
+use super::config::{OffsetPrior, ParticleConfig, WindowFix};
+use super::filter::{FilterOutput, run};
 use crate::error::Result;
 use crate::geometry::NearestIndex;
 use crate::gravity::{GravityConfig, estimate_up};

@@ -2,26 +2,12 @@
 //! averaged over the step (invariants, or the world-frame vector rotated by the particle's
 //! own heading offset), the map's mean and variance plus the sensor noise, a robust
 //! per-channel term (clipped Gaussian or Student-t), the walkable area and window fixes.
-use serde::{Deserialize, Serialize};
 
-use super::filter::{ParticleConfig, WindowFix};
+use super::config::{FieldModel, ParticleConfig, WindowFix};
 use crate::positioning::floorplan::WalkableGrid;
 use crate::positioning::magmap::MagMap;
 use crate::positioning::pdr::Step;
 use crate::positioning::vector::rotate_about_up;
-
-/// What the map channels are.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum FieldModel {
-    /// Rotation-invariant channels (e.g. `|M|`, `M·ĝ`): compared as they are.
-    #[default]
-    Invariant,
-    /// The vector `[Bx, By, Bz]` in the trace's attitude frame
-    /// ([`crate::positioning::vector::world_field`]); each particle rotates the horizontal
-    /// pair by its heading offset into the map frame before the comparison.
-    Vector,
-}
 
 /// What one step measures: the map features averaged over the step's samples, the window
 /// fixes that arrived since the previous step, and what scores a move against them.
@@ -70,8 +56,8 @@ impl Measurement<'_> {
             ll += lp * robust_term(r * r / var, cfg.student_nu, rz2) - lp * 0.5 * var.ln();
         }
         for f in &self.fixes {
-            let s = f.2.max(cfg.window_sigma_min_m);
-            let d2 = ((to[0] - f.1[0]).powi(2) + (to[1] - f.1[1]).powi(2)) / (s * s);
+            let s = f.sigma_m.max(cfg.window_sigma_min_m);
+            let d2 = ((to[0] - f.pos_m[0]).powi(2) + (to[1] - f.pos_m[1]).powi(2)) / (s * s);
             ll += -0.5 * d2.min(rz2 * 2.0);
         }
         ll

@@ -27,9 +27,11 @@
 //! **Evaluation**: [`evaluate_traces`] learns a [`Floor`] (map, walkable grid, PDR
 //! calibration) from training traces and localizes and scores every test trace.
 //!
-//! The code is split by job: `filter` (settings, particle state, [`run`]), `smoother` (the
+//! The code is split by job: `config` (settings and inputs), `filter` (particle state,
+//! [`run`]), `likelihood` (the measurement model), `smoother` (the
 //! genealogy smoother and the per-sample interpolation) and `evaluation` ([`Floor`],
 //! [`trajectory_metrics`], [`EvalSummary`]); everything public is re-exported here.
+mod config;
 mod evaluation;
 mod filter;
 mod kld;
@@ -43,10 +45,10 @@ fn bad_input(message: String) -> Error {
     Error::data("", message)
 }
 
+pub use config::{FieldModel, OffsetPrior, ParticleConfig, WindowFix};
 pub use evaluation::{
     EvalConfig, EvalSummary, Evaluation, Floor, Localization, TraceFeatures, TrajectoryMetrics,
     evaluate_traces, trajectory_metrics,
 };
-pub use filter::{FilterOutput, OffsetPrior, ParticleConfig, WindowFix, run};
+pub use filter::{FilterOutput, run};
 pub use kld::KldConfig;
-pub use likelihood::FieldModel;
