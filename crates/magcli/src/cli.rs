@@ -2,7 +2,7 @@
 //! imports nothing of `commands`. Names and flags listed in the issues are a contract.
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// magcli: magnetic indoor positioning with MagNet (CNN regression on magnetometer windows).
 #[derive(Debug, Parser)]
@@ -19,6 +19,36 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// Commands for the later stages (trajectories, deployment), left out of `--help`'s first line.
+pub const LATER_STAGE_COMMANDS: [&str; 2] = ["pf", "export"];
+
+impl Cli {
+    /// The parser, its first help line derived from the command list ([`headline`]).
+    pub fn command_with_headline() -> clap::Command {
+        let cmd = <Cli as CommandFactory>::command();
+        let line = headline(&cmd);
+        cmd.about(line)
+    }
+
+    /// Parses the process arguments (exits with clap's message and code on bad usage).
+    pub fn parse_args() -> Cli {
+        let matches = Self::command_with_headline().get_matches();
+        Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+    }
+}
+
+/// "magloc command line: " and the visible commands in `--help`'s order, without
+/// [`LATER_STAGE_COMMANDS`].
+pub fn headline(cmd: &clap::Command) -> String {
+    let names: Vec<&str> = cmd
+        .get_subcommands()
+        .filter(|c| !c.is_hide_set())
+        .map(|c| c.get_name())
+        .filter(|n| *n != "help" && !LATER_STAGE_COMMANDS.contains(n))
+        .collect();
+    format!("magloc command line: {}", names.join(", "))
+}
+
 /// The commands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -26,7 +56,7 @@ pub enum Command {
     ///
     /// Example: magcli info --data ../shared/data/ilc20 --json
     Info(InfoArgs),
-    /// Generate a synthetic building and hand-held walks, written in the MagPIE layout.
+    /// Generate a synthetic building and its walks or survey trials, written in the MagPIE layout.
     ///
     /// Example: magcli synth --preset sim-csl --out data/sim-csl
     Synth(SynthArgs),
@@ -38,6 +68,10 @@ pub enum Command {
     ///
     /// Example: magcli train --building sim-csl --features inv --model s --out runs/csl-inv
     Train(TrainArgs),
+    /// Run the paper's rotation experiments over a grid of angles.
+    ///
+    /// Example: magcli sweep --building sim-csl --sigmas 0,5,10 --out sweeps/csl
+    Sweep(SweepArgs),
     /// Evaluate a trained model on its test split or on other data, optionally rotated.
     ///
     /// --building NAME alone evaluates on that building's test split (by the run's split
@@ -49,10 +83,6 @@ pub enum Command {
     ///
     /// Example: magcli predict --model runs/csl-inv --data walk.csv --out positions.csv
     Predict(PredictArgs),
-    /// Run the paper's rotation experiments over a grid of angles.
-    ///
-    /// Example: magcli sweep --building sim-csl --sigmas 0,5,10 --out sweeps/csl
-    Sweep(SweepArgs),
     /// Run one unit of a sweep plan (what a Slurm array task of `sweep --launcher slurm` runs).
     #[command(hide = true)]
     SweepUnit(SweepUnitArgs),

@@ -2,8 +2,6 @@
 //! lives in `magcore` and `magnet-model`.
 use std::process::ExitCode;
 
-use clap::Parser;
-
 mod cli;
 mod commands;
 mod data;
@@ -18,7 +16,7 @@ mod settings;
 mod training;
 
 fn main() -> ExitCode {
-    let cli = cli::Cli::parse();
+    let cli = cli::Cli::parse_args();
     progress::init_logging(cli.verbose, cli.quiet);
     progress::set_quiet(cli.quiet);
     match commands::run(&cli) {

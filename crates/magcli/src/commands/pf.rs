@@ -302,7 +302,11 @@ fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -
             let p = t.pos_m[k];
             sum += magcore::geometry::distance(e.pos, p);
             n += 1;
-            f.push((ts, e.pos, a.cnn_sigma_scale * e.sd_iso_m()));
+            f.push(WindowFix {
+                t_s: ts,
+                pos_m: e.pos,
+                sigma_m: a.cnn_sigma_scale * e.sd_iso_m(),
+            });
         }
         fixes.push(f);
     }

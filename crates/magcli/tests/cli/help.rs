@@ -4,9 +4,34 @@ use crate::common::magcli;
 /// Every subcommand (`export` is in every build; without the `onnx` feature it says how to
 /// rebuild when run).
 const COMMANDS: [&str; 12] = [
-    "", "info", "synth", "prep", "train", "eval", "predict", "sweep", "plot", "bench", "pf",
+    "", "info", "synth", "prep", "train", "sweep", "eval", "predict", "plot", "bench", "pf",
     "export",
 ];
+
+#[test]
+fn the_first_help_line_lists_the_commands_help_lists_but_the_later_stages() {
+    let out = magcli().arg("--help").output().expect("run magcli");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let listed: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|n| !["pf", "export", "help"].contains(n))
+        .collect();
+    let first = text.lines().next().unwrap_or_default();
+    assert_eq!(
+        first,
+        format!("magloc command line: {}", listed.join(", ")),
+        "{text}"
+    );
+    // The line the issues name (a contract).
+    assert_eq!(
+        first,
+        "magloc command line: info, synth, prep, train, sweep, eval, predict, plot, bench"
+    );
+}
 
 #[test]
 fn help_texts_match_snapshots() {
