@@ -33,7 +33,6 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::synth::SurveyTrial;
 use crate::trace::Trace;
 
 /// Fractions of the default split when nothing else applies: 70 % training, 15 % validation
@@ -172,9 +171,7 @@ impl<'a> Rule<'a> {
             SplitSpec::Auto => match bundled {
                 Some(m) => Rule::Manifest(m),
                 None if !traces.is_empty()
-                    && traces
-                        .iter()
-                        .all(|t| SurveyTrial::parse(&t.meta.trial).is_some()) =>
+                    && traces.iter().all(|t| t.meta.survey_trial().is_some()) =>
                 {
                     Rule::ByPath(train, val)
                 }
@@ -370,7 +367,7 @@ impl Split {
         }
     }
 
-    /// Splits survey trials (trial names of [`SurveyTrial`], e.g. `p03-rev-t2`) so that
+    /// Splits survey trials (trial names of [`SurveyTrial`](crate::trace::SurveyTrial), e.g. `p03-rev-t2`) so that
     /// every path and direction has trials in training, validation and test, and no trial is
     /// in two parts: the trials of each (building, path, direction), sorted by trial number,
     /// are cut by [`Split::by_fraction`] with `train_frac`, `val_frac` and a seed drawn from
@@ -401,7 +398,7 @@ impl Split {
         type PathKey<'a> = (&'a str, usize, bool);
         let mut groups: BTreeMap<PathKey, Vec<(usize, usize)>> = BTreeMap::new();
         for (i, t) in traces.iter().enumerate() {
-            let Some(st) = SurveyTrial::parse(&t.meta.trial) else {
+            let Some(st) = t.meta.survey_trial() else {
                 let id = ids.get(i).map_or(t.meta.trial.as_str(), String::as_str);
                 return Err(Error::data(
                     "",
@@ -572,6 +569,7 @@ impl Split {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::trace::SurveyTrial;
     use proptest::prelude::*;
 
     fn covers(s: &Split, n: usize) -> bool {

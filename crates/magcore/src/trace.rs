@@ -38,6 +38,67 @@ pub struct TraceMeta {
     pub gt_path_m: Option<f64>,
 }
 
+impl TraceMeta {
+    /// The survey trial this trace is, when its [`TraceMeta::trial`] is a survey trial's name
+    /// ([`SurveyTrial::name`]); `None` for any other trace.
+    ///
+    /// ```
+    /// use magcore::trace::{SurveyTrial, TraceMeta};
+    /// let meta = TraceMeta { trial: "p01-fwd-t4".into(), ..TraceMeta::default() };
+    /// assert_eq!(meta.survey_trial(), Some(SurveyTrial { path: 1, reverse: false, trial: 4 }));
+    /// ```
+    pub fn survey_trial(&self) -> Option<SurveyTrial> {
+        SurveyTrial::parse(&self.trial)
+    }
+}
+
+/// The trial of a survey trace (a MagPIE-protocol survey: fixed paths walked both ways in
+/// repeated trials): which path, which direction, which repetition. Its
+/// [`name`](SurveyTrial::name) is the trace's `meta.trial`; the simulator names its survey
+/// trials so, and the split reads them back with [`TraceMeta::survey_trial`].
+///
+/// ```
+/// use magcore::trace::SurveyTrial;
+/// let t = SurveyTrial { path: 3, reverse: true, trial: 2 };
+/// assert_eq!(t.name(), "p03-rev-t2");
+/// assert_eq!(SurveyTrial::parse("p03-rev-t2"), Some(t));
+/// assert_eq!(SurveyTrial::parse("7"), None);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SurveyTrial {
+    /// Path index within the building.
+    pub path: usize,
+    /// Walked from the path's last point to its first.
+    pub reverse: bool,
+    /// Repetition within the path and direction, from 0.
+    pub trial: usize,
+}
+
+impl SurveyTrial {
+    /// `p<path, two digits>-<fwd|rev>-t<trial>`.
+    pub fn name(&self) -> String {
+        let dir = if self.reverse { "rev" } else { "fwd" };
+        format!("p{:02}-{dir}-t{}", self.path, self.trial)
+    }
+
+    /// The trial named `name` by [`SurveyTrial::name`], `None` for any other text.
+    pub fn parse(name: &str) -> Option<SurveyTrial> {
+        let mut parts = name.split('-');
+        let path = parts.next()?.strip_prefix('p')?.parse().ok()?;
+        let reverse = match parts.next()? {
+            "fwd" => false,
+            "rev" => true,
+            _ => return None,
+        };
+        let trial = parts.next()?.strip_prefix('t')?.parse().ok()?;
+        parts.next().is_none().then_some(SurveyTrial {
+            path,
+            reverse,
+            trial,
+        })
+    }
+}
+
 /// One recording, resampled to a uniform rate.
 ///
 /// All per-sample vectors have the same length [`Trace::len`]. Sensor vectors are in the

@@ -56,6 +56,8 @@ pub mod sensor;
 pub mod survey;
 pub mod walk;
 
+/// Kept here too for callers of the simulator; the type lives with the trace metadata.
+pub use crate::trace::SurveyTrial;
 pub use attitude::{HandHeldParams, Pose};
 pub use building::{Building, BuildingParams, Corridor};
 pub use config::SynthConfig;
@@ -67,7 +69,7 @@ pub use hold::{Hold, HoldAngles, HoldStats};
 pub use magpie_writer::write_magpie;
 pub use presets::Preset;
 pub use sensor::{InertialSensorParams, MagSensorParams, SensorModel, SensorParams};
-pub use survey::{SurveyParams, SurveyTrial};
+pub use survey::SurveyParams;
 pub use walk::{WalkParams, WalkTruth};
 
 /// Version of the generator: bumped whenever the same config and seed give different data.

@@ -17,6 +17,7 @@ use super::route::survey_paths;
 use super::sensor::{SensorModel, SensorParams};
 use super::walk::{STOP_M, WalkParams};
 use crate::error::Result;
+use crate::trace::SurveyTrial;
 
 /// The survey of a building.
 ///
@@ -75,51 +76,6 @@ impl SurveyParams {
         within!(check, self.devices, 1..=100, "")?;
         within!(check, self.live_load_share, 0.0..=1.0, "")?;
         Ok(())
-    }
-}
-
-/// The trial of a survey trace: which path, which direction, which repetition. Its
-/// [`name`](SurveyTrial::name) is the trace's `meta.trial`.
-///
-/// ```
-/// use magcore::synth::SurveyTrial;
-/// let t = SurveyTrial { path: 3, reverse: true, trial: 2 };
-/// assert_eq!(t.name(), "p03-rev-t2");
-/// assert_eq!(SurveyTrial::parse("p03-rev-t2"), Some(t));
-/// assert_eq!(SurveyTrial::parse("7"), None);
-/// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct SurveyTrial {
-    /// Path index within the building.
-    pub path: usize,
-    /// Walked from the path's last point to its first.
-    pub reverse: bool,
-    /// Repetition within the path and direction, from 0.
-    pub trial: usize,
-}
-
-impl SurveyTrial {
-    /// `p<path, two digits>-<fwd|rev>-t<trial>`.
-    pub fn name(&self) -> String {
-        let dir = if self.reverse { "rev" } else { "fwd" };
-        format!("p{:02}-{dir}-t{}", self.path, self.trial)
-    }
-
-    /// The trial named `name` by [`SurveyTrial::name`], `None` for any other text.
-    pub fn parse(name: &str) -> Option<SurveyTrial> {
-        let mut parts = name.split('-');
-        let path = parts.next()?.strip_prefix('p')?.parse().ok()?;
-        let reverse = match parts.next()? {
-            "fwd" => false,
-            "rev" => true,
-            _ => return None,
-        };
-        let trial = parts.next()?.strip_prefix('t')?.parse().ok()?;
-        parts.next().is_none().then_some(SurveyTrial {
-            path,
-            reverse,
-            trial,
-        })
     }
 }
 
