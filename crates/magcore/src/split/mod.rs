@@ -24,120 +24,24 @@
 //! assert_eq!((s.train.len(), s.val.len(), s.test.len()), (4, 2, 2));
 //! assert!("fraction:0.5".parse::<SplitSpec>().is_err());
 //! ```
-use std::collections::{BTreeMap, HashMap};
-use std::fmt;
-use std::path::{Path, PathBuf};
-use std::str::FromStr;
+//!
+//! Split by job: `spec` (the grammar), `fraction`, `magpie` and `survey` (the three rules),
+//! `manifest` (the JSON file); resolving a spec and checking a split are here.
+use std::path::Path;
 
-use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::trace::Trace;
 
-/// Fractions of the default split when nothing else applies: 70 % training, 15 % validation
-/// (the rest, 15 %, test).
-pub const DEFAULT_FRACTIONS: (f64, f64) = (0.7, 0.15);
+mod fraction;
+mod magpie;
+mod manifest;
+mod spec;
+mod survey;
 
-/// How to split a data set, as written on the command line or in an experiment file.
-#[derive(Debug, Clone, PartialEq)]
-pub enum SplitSpec {
-    /// `auto`: the manifest that came with the data (a prep cache), else [`Split::by_path`]
-    /// with [`DEFAULT_FRACTIONS`] when every trace is a survey trial (the `sim-*-paths`
-    /// buildings, in memory or written to disk in the MagPIE layout with their trial
-    /// labels), else the MagPIE rule for MagPIE data ([`Split::magpie_rule`]), else
-    /// [`DEFAULT_FRACTIONS`] by seed.
-    Auto,
-    /// `by-path` or `by-path:TRAIN:VAL`: [`Split::by_path`] with these fractions (default
-    /// [`DEFAULT_FRACTIONS`]) of the trials of each path and direction.
-    ByPath {
-        /// Fraction of each path and direction's trials for training.
-        train: f64,
-        /// Fraction of each path and direction's trials for validation.
-        val: f64,
-    },
-    /// `fraction:TRAIN:VAL`: [`Split::by_fraction`] with these fractions (the rest is test).
-    Fraction {
-        /// Fraction of the traces for training.
-        train: f64,
-        /// Fraction of the traces for validation.
-        val: f64,
-    },
-    /// Any other text: the path of a manifest JSON written by [`Split::to_manifest`].
-    Manifest(PathBuf),
-}
-
-impl FromStr for SplitSpec {
-    type Err = Error;
-
-    fn from_str(s: &str) -> Result<SplitSpec> {
-        let (by_path, rest) = match (s.strip_prefix("fraction:"), s.strip_prefix("by-path:")) {
-            (Some(rest), _) => (false, rest),
-            (_, Some(rest)) => (true, rest),
-            _ => {
-                return Ok(match s {
-                    "auto" => SplitSpec::Auto,
-                    "by-path" => SplitSpec::ByPath {
-                        train: DEFAULT_FRACTIONS.0,
-                        val: DEFAULT_FRACTIONS.1,
-                    },
-                    path => SplitSpec::Manifest(PathBuf::from(path)),
-                });
-            }
-        };
-        let bad = |what: String| Error::config("split", format!("`{s}`: {what}"));
-        let fraction = |name: &str, v: &str| {
-            v.parse::<f64>()
-                .map_err(|e| bad(format!("{name} fraction `{v}`: {e}")))
-        };
-        match rest.split(':').collect::<Vec<_>>().as_slice() {
-            [train, val] => {
-                let (train, val) = (fraction("train", train)?, fraction("val", val)?);
-                Ok(match by_path {
-                    true => SplitSpec::ByPath { train, val },
-                    false => SplitSpec::Fraction { train, val },
-                })
-            }
-            _ => Err(bad(
-                "expected fraction:TRAIN:VAL or by-path:TRAIN:VAL, e.g. fraction:0.7:0.15".into(),
-            )),
-        }
-    }
-}
-
-impl fmt::Display for SplitSpec {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SplitSpec::Auto => f.write_str("auto"),
-            SplitSpec::Fraction { train, val } => write!(f, "fraction:{train}:{val}"),
-            SplitSpec::ByPath { train, val } => write!(f, "by-path:{train}:{val}"),
-            SplitSpec::Manifest(p) => write!(f, "{}", p.display()),
-        }
-    }
-}
-
-/// The trial number N of a MagPIE trace's `trial` field: the digits before the first `.`,
-/// `-` or `_` (`"3"`, `"3.1"`, `"12_b"`), 0 when there are none.
-///
-/// ```
-/// assert_eq!(magcore::split::magpie_trial_number("12_b"), 12);
-/// assert_eq!(magcore::split::magpie_trial_number("x"), 0);
-/// ```
-pub fn magpie_trial_number(trial: &str) -> u32 {
-    trial
-        .split(['.', '-', '_'])
-        .next()
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
-}
-
-/// The keys of [`Split::magpie_rule`] of the traces: (live-load flag, trial number).
-pub fn magpie_keys(traces: &[Trace]) -> Vec<(Option<bool>, u32)> {
-    traces
-        .iter()
-        .map(|t| (t.meta.live_loads, magpie_trial_number(&t.meta.trial)))
-        .collect()
-}
+pub use magpie::{magpie_keys, magpie_trial_number};
+pub use spec::{DEFAULT_FRACTIONS, SplitSpec};
 
 /// Trace indices of each part (sorted, disjoint).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -182,151 +86,7 @@ impl<'a> Rule<'a> {
     }
 }
 
-/// The JSON manifest: trace ids of each part.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Manifest {
-    train: Vec<String>,
-    val: Vec<String>,
-    test: Vec<String>,
-}
-
 impl Split {
-    /// Shuffles `0..n_traces` with `seed` and cuts it: `round(n·train_frac)` traces for
-    /// training, `round(n·val_frac)` for validation, the rest for test.
-    ///
-    /// Requires `0 < train_frac`, `0 <= val_frac`, `train_frac + val_frac <= 1`. When
-    /// `n >= 3`, every part whose fraction is positive (test: `1 − train − val`) gets at
-    /// least one trace, taken from the largest part. With fewer traces, training is filled
-    /// first, then test, then validation.
-    pub fn by_fraction(
-        n_traces: usize,
-        train_frac: f64,
-        val_frac: f64,
-        seed: u64,
-    ) -> Result<Split> {
-        if n_traces == 0 {
-            return Err(Error::data("", "cannot split zero traces"));
-        }
-        if !(train_frac.is_finite() && train_frac > 0.0 && train_frac <= 1.0) {
-            return Err(Error::config(
-                "split.train",
-                format!("fraction {train_frac} must be in (0, 1]"),
-            ));
-        }
-        if !(val_frac.is_finite() && val_frac >= 0.0 && train_frac + val_frac <= 1.0 + 1e-9) {
-            return Err(Error::config(
-                "split.val",
-                format!(
-                    "fraction {val_frac} must be >= 0 with train + val <= 1 (train is {train_frac})"
-                ),
-            ));
-        }
-        let test_frac = 1.0 - train_frac - val_frac;
-        let n = n_traces;
-        let mut counts = [
-            (n as f64 * train_frac).round() as usize,
-            (n as f64 * val_frac).round() as usize,
-            0,
-        ];
-        counts[0] = counts[0].clamp(1, n);
-        counts[1] = counts[1].min(n - counts[0]);
-        counts[2] = n - counts[0] - counts[1];
-        // Minimum one trace per positive part, in priority order train, test, val.
-        let wanted = [(0, true), (2, test_frac > 1e-9), (1, val_frac > 0.0)];
-        for (part, positive) in wanted {
-            if positive && counts[part] == 0 {
-                let donor = (0..3)
-                    .filter(|&p| p != part)
-                    .max_by_key(|&p| counts[p])
-                    .unwrap_or(0);
-                if counts[donor] > 1 {
-                    counts[donor] -= 1;
-                    counts[part] += 1;
-                }
-            }
-        }
-        let mut idx: Vec<usize> = (0..n).collect();
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        for i in (1..n).rev() {
-            let j = rng.random_range(0..=i);
-            idx.swap(i, j);
-        }
-        let mut take = |k: usize| {
-            let mut part: Vec<usize> = idx.drain(..k).collect();
-            part.sort_unstable();
-            part
-        };
-        let train = take(counts[0]);
-        let val = take(counts[1]);
-        let test = take(counts[2]);
-        Ok(Split { train, val, test })
-    }
-
-    /// The MagPIE rule (magpie-format.md §8) for the traces of ONE building, given each
-    /// trace's (live-load flag, trial number N): sort by (live-load, N) (`None < false <
-    /// true`, ties by index); at sorted position i, `i mod 5 == 4` → test, `== 3` →
-    /// validation, else training.
-    ///
-    /// With fewer than 5 traces the rule would give no test trace, so a one-out variant is
-    /// used: the last sorted trace is test (n ≥ 2), the one before it validation (n ≥ 3), the
-    /// rest training. For the full leave-one-trial-out protocol use [`Split::leave_one_out`].
-    pub fn magpie_rule(keys: &[(Option<bool>, u32)]) -> Split {
-        let mut order: Vec<usize> = (0..keys.len()).collect();
-        order.sort_by_key(|&i| (keys[i].0, keys[i].1, i));
-        let n = order.len();
-        let mut s = Split::default();
-        for (pos, &i) in order.iter().enumerate() {
-            let part = if n >= 5 {
-                match pos % 5 {
-                    4 => &mut s.test,
-                    3 => &mut s.val,
-                    _ => &mut s.train,
-                }
-            } else if n >= 2 && pos == n - 1 {
-                &mut s.test
-            } else if n >= 3 && pos == n - 2 {
-                &mut s.val
-            } else {
-                &mut s.train
-            };
-            part.push(i);
-        }
-        s.sort();
-        s
-    }
-
-    /// [`Split::magpie_rule`] applied per building (`buildings[i]` is trace i's building)
-    /// and merged.
-    pub fn magpie_rule_by_building(
-        buildings: &[&str],
-        keys: &[(Option<bool>, u32)],
-    ) -> Result<Split> {
-        if buildings.len() != keys.len() {
-            return Err(Error::data(
-                "",
-                format!("{} buildings for {} traces", buildings.len(), keys.len()),
-            ));
-        }
-        let mut groups: Vec<(&str, Vec<usize>)> = Vec::new();
-        for (i, b) in buildings.iter().enumerate() {
-            match groups.iter_mut().find(|(g, _)| g == b) {
-                Some((_, v)) => v.push(i),
-                None => groups.push((b, vec![i])),
-            }
-        }
-        let mut out = Split::default();
-        for (_, members) in groups {
-            let sub: Vec<_> = members.iter().map(|&i| keys[i]).collect();
-            let s = Split::magpie_rule(&sub);
-            out.train.extend(s.train.iter().map(|&j| members[j]));
-            out.val.extend(s.val.iter().map(|&j| members[j]));
-            out.test.extend(s.test.iter().map(|&j| members[j]));
-        }
-        out.sort();
-        Ok(out)
-    }
-
     /// Resolves `spec` for `traces` (`ids[i]` the id of trace i): a manifest (the spec's or,
     /// for `auto`, the `bundled` one that came with the data) read against `ids`, fractions
     /// by `seed`, for `auto` the by-path split on survey trials or the MagPIE rule
@@ -367,63 +127,6 @@ impl Split {
         }
     }
 
-    /// Splits survey trials (trial names of [`SurveyTrial`](crate::trace::SurveyTrial), e.g. `p03-rev-t2`) so that
-    /// every path and direction has trials in training, validation and test, and no trial is
-    /// in two parts: the trials of each (building, path, direction), sorted by trial number,
-    /// are cut by [`Split::by_fraction`] with `train_frac`, `val_frac` and a seed drawn from
-    /// `seed` and the group. A group of 2 trials gives one to training and one to test, of 1
-    /// only training; from 3 on, every part gets at least one.
-    ///
-    /// Errors name the first trace whose trial is not a survey trial.
-    ///
-    /// ```
-    /// use magcore::split::Split;
-    /// use magcore::synth::{generate, Preset, SurveyParams};
-    /// let mut cfg = Preset::SimCslPaths.config();
-    /// cfg.survey = Some(SurveyParams { minutes: 1.0, path_length_m: [10.0, 12.0], ..SurveyParams::default() });
-    /// let traces = generate(&cfg, 1).unwrap().traces;
-    /// let ids: Vec<String> = traces.iter().map(|t| t.meta.trial.clone()).collect();
-    /// let s = Split::by_path(&traces, &ids, 0.7, 0.15, 0).unwrap();
-    /// s.check(traces.len()).unwrap();
-    /// assert!(!s.test.is_empty() && !s.val.is_empty());
-    /// ```
-    pub fn by_path(
-        traces: &[Trace],
-        ids: &[String],
-        train_frac: f64,
-        val_frac: f64,
-        seed: u64,
-    ) -> Result<Split> {
-        // (building, path, reversed) -> (trial number, trace index) of its trials.
-        type PathKey<'a> = (&'a str, usize, bool);
-        let mut groups: BTreeMap<PathKey, Vec<(usize, usize)>> = BTreeMap::new();
-        for (i, t) in traces.iter().enumerate() {
-            let Some(st) = t.meta.survey_trial() else {
-                let id = ids.get(i).map_or(t.meta.trial.as_str(), String::as_str);
-                return Err(Error::data(
-                    "",
-                    format!(
-                        "the by-path split needs survey trials (named like p03-rev-t2, the \
-                         sim-*-paths buildings); trace {id:?} is not one"
-                    ),
-                ));
-            };
-            let key = (t.meta.building.as_str(), st.path, st.reverse);
-            groups.entry(key).or_default().push((st.trial, i));
-        }
-        let mut out = Split::default();
-        for (g, members) in groups.values_mut().enumerate() {
-            members.sort_unstable();
-            let group_seed = seed ^ (g as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let s = Split::by_fraction(members.len(), train_frac, val_frac, group_seed)?;
-            out.train.extend(s.train.iter().map(|&j| members[j].1));
-            out.val.extend(s.val.iter().map(|&j| members[j].1));
-            out.test.extend(s.test.iter().map(|&j| members[j].1));
-        }
-        out.sort();
-        Ok(out)
-    }
-
     /// The split for reports: one line per part with its count and trace ids (`ids[i]` the
     /// id of trace i), under a first line naming `rule`.
     ///
@@ -461,7 +164,7 @@ impl Split {
             .collect()
     }
 
-    fn sort(&mut self) {
+    pub(super) fn sort(&mut self) {
         self.train.sort_unstable();
         self.val.sort_unstable();
         self.test.sort_unstable();
@@ -494,75 +197,6 @@ impl Split {
             }
         }
         Ok(())
-    }
-
-    /// The split as JSON `{"train": [ids], "val": [ids], "test": [ids]}` with `ids[i]` the
-    /// id of trace i.
-    pub fn to_manifest(&self, ids: &[String]) -> String {
-        let names = |v: &[usize]| {
-            v.iter()
-                .map(|&i| ids.get(i).cloned().unwrap_or_else(|| format!("#{i}")))
-                .collect()
-        };
-        let m = Manifest {
-            train: names(&self.train),
-            val: names(&self.val),
-            test: names(&self.test),
-        };
-        serde_json::to_string_pretty(&m).unwrap_or_default()
-    }
-
-    /// Reads a manifest written by [`Split::to_manifest`] against the trace ids `ids`.
-    /// Traces not listed are left out; unknown or repeated ids are errors naming them.
-    pub fn from_manifest(text: &str, ids: &[String], path: impl AsRef<Path>) -> Result<Split> {
-        let path = path.as_ref();
-        let m: Manifest = serde_json::from_str(text).map_err(|e| {
-            Error::parse(
-                path,
-                e.line() as u64,
-                "a JSON object {\"train\": [ids], \"val\": [ids], \"test\": [ids]}",
-                &e.to_string(),
-            )
-        })?;
-        let index: HashMap<&str, usize> = ids
-            .iter()
-            .enumerate()
-            .map(|(i, s)| (s.as_str(), i))
-            .collect();
-        let mut unknown = Vec::new();
-        let mut resolve = |v: &[String]| -> Vec<usize> {
-            v.iter()
-                .filter_map(|s| {
-                    let i = index.get(s.as_str()).copied();
-                    if i.is_none() {
-                        unknown.push(s.clone());
-                    }
-                    i
-                })
-                .collect()
-        };
-        let mut s = Split {
-            train: resolve(&m.train),
-            val: resolve(&m.val),
-            test: resolve(&m.test),
-        };
-        if !unknown.is_empty() {
-            return Err(Error::data(
-                path,
-                format!(
-                    "unknown trace ids {unknown:?} (the data set has {} traces{}): was the manifest written for other data?",
-                    ids.len(),
-                    ids.first()
-                        .map_or(String::new(), |i| format!(", e.g. {i:?}"))
-                ),
-            ));
-        }
-        s.sort();
-        s.check(ids.len()).map_err(|e| match e {
-            Error::Data { message, .. } => Error::data(path, message),
-            other => other,
-        })?;
-        Ok(s)
     }
 }
 
