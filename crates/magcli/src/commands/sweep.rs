@@ -46,12 +46,16 @@ use crate::data::Loaded;
 use crate::evaluate;
 use crate::exit::usage;
 use crate::job::{self, TrainJob, TrainOverrides};
-use crate::plot::{self, Series};
 use crate::rundir;
-use crate::settings::{ExperimentFile, list, parse};
+use crate::settings::ExperimentFile;
 
+mod grid;
+mod report;
 mod slurm;
 mod unit;
+
+use grid::{Grid, Measurement, plan};
+use report::{write_axes, write_results};
 
 /// A network the sweep trains (or finds in its cache): features, architecture, training
 /// rotation, seed.
@@ -74,76 +78,6 @@ fn trained_metrics(dir: &Path) -> Option<serde_json::Value> {
 /// Whether a cached network finished training (an interrupted one has a checkpoint left).
 fn finished(dir: &Path) -> bool {
     trained_metrics(dir).is_some_and(|m| m["interrupted"].as_bool() != Some(true))
-}
-
-/// The grid of a sweep, from the flags.
-struct Grid {
-    sigmas: Vec<f64>,
-    scenarios: Vec<String>,
-    models: Vec<Arch>,
-    features: Vec<FeatureSet>,
-    seeds: u64,
-}
-
-impl Grid {
-    /// Parses and checks the grid flags.
-    fn parse(a: &SweepArgs) -> Result<Grid> {
-        let sigmas: Vec<f64> = list(&a.sigmas)
-            .iter()
-            .map(|s| parse::<f64>("--sigmas", s))
-            .collect::<Result<_>>()?;
-        if sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
-            return Err(usage("--sigmas: angles must be numbers >= 0"));
-        }
-        let scenarios = list(&a.scenarios);
-        for s in &scenarios {
-            if !["fix", "test", "test+train", "axes"].contains(&s.as_str()) {
-                return Err(usage(format!(
-                    "--scenarios: `{s}` is not one of: fix, test, test+train, axes"
-                )));
-            }
-        }
-        let models: Vec<Arch> = list(&a.models)
-            .iter()
-            .map(|m| parse::<Arch>("--models", m))
-            .collect::<Result<_>>()?;
-        let features: Vec<FeatureSet> = list(&a.features)
-            .iter()
-            .map(|f| parse::<FeatureSet>("--features", f))
-            .collect::<Result<_>>()?;
-        if a.seeds == 0 {
-            return Err(usage("--seeds must be at least 1"));
-        }
-        Ok(Grid {
-            sigmas,
-            scenarios,
-            models,
-            features,
-            seeds: a.seeds,
-        })
-    }
-
-    fn has_axes(&self) -> bool {
-        self.scenarios.iter().any(|s| s == "axes")
-    }
-
-    /// The unrotated networks of the `axes` scenario (experiment 1).
-    fn axes_networks(&self) -> Vec<Network> {
-        let mut out = Vec::new();
-        for seed in 0..self.seeds {
-            for &arch in &self.models {
-                for &features in &self.features {
-                    out.push(Network {
-                        features,
-                        arch,
-                        train_rotation: RotationSpec::None,
-                        seed,
-                    });
-                }
-            }
-        }
-        out
-    }
 }
 
 /// The base training job of a sweep: its data and the experiment file's settings
@@ -324,90 +258,6 @@ fn in_pools(jobs: usize, threads: usize, work: &(dyn Fn() -> Result<()> + Sync))
     })
 }
 
-/// What is still to measure for one (scenario, features, σ, network): its model row and,
-/// beside the first network, the baseline rows.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct Measurement {
-    scenario: String,
-    features: FeatureSet,
-    sigma: f64,
-    network: Network,
-    test_rotation: RotationSpec,
-    model_row: bool,
-    baseline_rows: bool,
-}
-
-/// The rotation a scenario applies to the test data at σ.
-fn test_rotation(scenario: &str, sigma: f64) -> RotationSpec {
-    match scenario {
-        "fix" => RotationSpec::Fixed {
-            axis: Axis::All,
-            deg: sigma,
-        },
-        _ => RotationSpec::Random {
-            sigma_deg: sigma,
-            period_s: 1.0,
-        },
-    }
-}
-
-/// The measurements of the grid whose rows are not in `rows` yet.
-fn plan(grid: &Grid, rows: &[Row]) -> Vec<Measurement> {
-    let has = |key: &str| rows.iter().any(|r| r.key() == key);
-    let mut todo = Vec::new();
-    for seed in 0..grid.seeds {
-        for (k, &arch) in grid.models.iter().enumerate() {
-            for &f in &grid.features {
-                for scen in grid.scenarios.iter().filter(|s| *s != "axes") {
-                    for &sigma in &grid.sigmas {
-                        let key = |m: &str| format!("{scen},{},{m},{sigma},{seed}", f.name());
-                        let model_row = !has(&key(arch.name()));
-                        let baseline_rows = k == 0 && BASELINES.iter().any(|b| !has(&key(b)));
-                        if !model_row && !baseline_rows {
-                            continue;
-                        }
-                        let test_rotation = test_rotation(scen, sigma);
-                        // The invariant input needs one model; raw needs one per trained rotation.
-                        let train_rotation = match (f, scen.as_str()) {
-                            (FeatureSet::Inv, _) | (_, "test") => RotationSpec::None,
-                            _ if sigma == 0.0 => RotationSpec::None,
-                            _ => test_rotation,
-                        };
-                        todo.push(Measurement {
-                            scenario: scen.clone(),
-                            features: f,
-                            sigma,
-                            network: Network {
-                                features: f,
-                                arch,
-                                train_rotation,
-                                seed,
-                            },
-                            test_rotation,
-                            model_row,
-                            baseline_rows,
-                        });
-                    }
-                }
-            }
-        }
-    }
-    todo
-}
-
-impl Measurement {
-    /// The measurement's identity in unit results: `scenario,features,sigma,seed`.
-    fn key(&self) -> String {
-        format!(
-            "{},{},{},{}",
-            self.scenario,
-            self.features.name(),
-            self.sigma,
-            self.network.seed
-        )
-    }
-}
-
 /// The rows of one measurement and, for `inv` under rotation, the largest feature difference.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Measured {
@@ -486,31 +336,6 @@ impl Sweep<'_> {
     }
 }
 
-/// Header of DIR/axes.csv.
-const AXES_HEADER: &str = "model,features,axis,deg,seed,mae_m,median_m,p90_m,n_windows";
-
-/// Writes DIR/axes.csv: the `fresh` lines of this run, and the lines of networks it did not
-/// evaluate (other models or seeds) kept from the file.
-fn write_axes(out: &Path, fresh: &[String]) -> Result<()> {
-    let axes_path = out.join("axes.csv");
-    let mut s = format!("{AXES_HEADER}\n");
-    for l in std::fs::read_to_string(&axes_path)
-        .unwrap_or_default()
-        .lines()
-        .skip(1)
-        .filter(|l| !l.is_empty() && !axes_row_redone(l, fresh))
-    {
-        s.push_str(l);
-        s.push('\n');
-    }
-    for l in fresh {
-        s.push_str(l);
-        s.push('\n');
-    }
-    magcore::durable::write_atomic(&axes_path, s.as_bytes())?;
-    Ok(())
-}
-
 /// How the units of a sweep run.
 enum Launcher {
     /// In this process, `--jobs` at a time.
@@ -587,118 +412,6 @@ pub fn run(a: &SweepArgs) -> Result<()> {
 /// Runs `magcli sweep-unit`: one unit of a plan written by the Slurm launcher.
 pub fn run_unit(a: &SweepUnitArgs) -> Result<()> {
     unit::run_task(&a.plan, a.unit)
-}
-
-/// Writes threshold.json (adding to the figures of earlier runs into the folder), the plots
-/// and summary.md, and prints the thresholds.
-fn write_results(
-    rows: &[Row],
-    invariance_max_diff: Option<f64>,
-    started: Instant,
-    label: &str,
-    out: &Path,
-) -> Result<()> {
-    // A sweep run in pieces keeps the figures of the earlier pieces.
-    let previous: serde_json::Value = std::fs::read_to_string(out.join("threshold.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
-    let before = previous["inv_rotation_max_feature_diff"].as_f64();
-    let max_diff = match invariance_max_diff {
-        Some(d) => Some(before.map_or(d, |p| p.max(d))),
-        None => before,
-    };
-    let seconds = started.elapsed().as_secs_f64();
-    let total = previous["total_sweep_seconds"].as_f64().unwrap_or(0.0) + seconds;
-    let thresholds = results::thresholds(rows);
-    rundir::write_json(
-        &out.join("threshold.json"),
-        &json!({"thresholds": thresholds, "inv_rotation_max_feature_diff": max_diff,
-                "sweep_seconds": seconds, "total_sweep_seconds": total}),
-    )?;
-    let mut present: Vec<String> = rows.iter().map(|r| r.scenario.clone()).collect();
-    present.sort();
-    present.dedup();
-    for scen in &present {
-        plot_scenario(rows, scen, label, out)?;
-    }
-    magcore::durable::write_atomic(
-        &out.join("summary.md"),
-        results::summary_markdown(rows).as_bytes(),
-    )?;
-    println!(
-        "{} rows -> {} ({seconds:.0} s, {total:.0} s over all runs into this folder); inv features under rotation differ by at most {}",
-        rows.len(),
-        out.join("sweep.csv").display(),
-        max_diff.map_or("- (not checked)".into(), |d| format!("{d:.2e}"))
-    );
-    for t in &thresholds {
-        println!("{}", serde_json::to_value(t)?);
-    }
-    Ok(())
-}
-
-/// Whether a line of axes.csv belongs to a network (model, features, seed) of which this run
-/// has `fresh` lines.
-fn axes_row_redone(line: &str, fresh: &[String]) -> bool {
-    let id = |l: &str| {
-        let f: Vec<&str> = l.split(',').collect();
-        (f.len() == 9).then(|| (f[0].to_string(), f[1].to_string(), f[4].to_string()))
-    };
-    id(line).is_some_and(|i| fresh.iter().any(|l| id(l).as_ref() == Some(&i)))
-}
-
-fn plot_scenario(rows: &[Row], scen: &str, label: &str, out: &Path) -> Result<()> {
-    let mut series = Vec::new();
-    let mut keys: Vec<(String, String)> = rows
-        .iter()
-        .filter(|r| r.scenario == scen)
-        .map(|r| (r.features.clone(), r.model.clone()))
-        .collect();
-    keys.sort();
-    keys.dedup();
-    // One colour per network, 3D solid and 2D dashed, networks in a fixed order.
-    const ORDER: [&str; 5] = ["s", "xl", "cnn", "knn", "guess"];
-    let rank = |m: &str| ORDER.iter().position(|o| *o == m).unwrap_or(ORDER.len());
-    keys.sort_by_key(|(f, m)| (rank(m), f != "raw"));
-    for (f, m) in keys {
-        let net = match m.as_str() {
-            "guess" if f == "raw" => continue,
-            "guess" => "mean-position guess".to_string(),
-            "knn" => "k-NN".to_string(),
-            "cnn" => "CNN".to_string(),
-            _ => format!("MagNet{}", m.to_uppercase()),
-        };
-        let label = match m.as_str() {
-            "guess" => net,
-            _ if f == "raw" => format!("{net} 3D raw"),
-            _ => format!("{net} 2D inv"),
-        };
-        series.push(Series {
-            label,
-            points: results::curve(rows, scen, &f, &m),
-            color: Some([0, 3, 2, 4, 7, 5][rank(&m)]),
-            dashed: f != "raw" && m != "guess",
-            // The seed range (min-max over seeds) around the seed mean.
-            band: results::curve_band(rows, scen, &f, &m),
-        });
-    }
-    if series.is_empty() {
-        return Ok(());
-    }
-    let name = scen.replace('+', "_");
-    let title = format!("{label}, rotation scenario `{scen}`: test error vs σ (band: seed range)");
-    for ext in ["png", "svg"] {
-        let p: PathBuf = out.join(format!("sweep_{name}.{ext}"));
-        plot::line_chart(
-            &p,
-            &title,
-            "σ (degrees)",
-            "mean Euclidean error (m)",
-            &series,
-        )?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]
