@@ -419,15 +419,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn axes_rows_of_other_networks_are_kept() {
-        let fresh = ["s,raw,all,88,0,2,2,2,9".to_string()];
-        assert!(axes_row_redone("s,raw,x,88,0,1,1,1,9", &fresh));
-        assert!(!axes_row_redone("s,raw,x,88,1,1,1,1,9", &fresh));
-        assert!(!axes_row_redone("xl,raw,x,88,0,1,1,1,9", &fresh));
-        assert!(!axes_row_redone("s,inv,x,88,0,1,1,1,9", &fresh));
-    }
-
-    #[test]
     fn the_plan_skips_measured_rows_and_gives_baselines_to_the_first_network() {
         let grid = Grid {
             sigmas: vec![0.0, 10.0],

@@ -146,3 +146,17 @@ pub(super) fn plot_scenario(rows: &[Row], scen: &str, label: &str, out: &Path) -
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axes_rows_of_other_networks_are_kept() {
+        let fresh = ["s,raw,all,88,0,2,2,2,9".to_string()];
+        assert!(axes_row_redone("s,raw,x,88,0,1,1,1,9", &fresh));
+        assert!(!axes_row_redone("s,raw,x,88,1,1,1,1,9", &fresh));
+        assert!(!axes_row_redone("xl,raw,x,88,0,1,1,1,9", &fresh));
+        assert!(!axes_row_redone("s,inv,x,88,0,1,1,1,9", &fresh));
+    }
+}
