@@ -1,6 +1,5 @@
 //! End to end, as a linking service would call the libraries: simulated walks -> gravity and
 //! features -> windows -> a (tiny) MagNet -> run directory -> `Localizer` -> metrics.
-use std::sync::atomic::AtomicBool;
 
 use magloc::magcore::metrics::{ErrorStats, mean_position_guess};
 use magloc::magcore::pipeline::Pipeline;
@@ -8,7 +7,7 @@ use magloc::magcore::rotation::RotationSpec;
 use magloc::magcore::split::Split;
 use magloc::magcore::synth::{self, Preset};
 use magloc::magcore::{FeatureSet, WindowConfig};
-use magloc::magnet_model::train::{TrainConfig, train};
+use magloc::magnet_model::train::{TrainConfig, Training};
 use magloc::magnet_model::{Arch, ConvLayer, Localizer};
 
 fn tiny_config() -> TrainConfig {
@@ -62,16 +61,10 @@ fn simulated_walks_train_save_load_and_locate() {
     let run = dir.path().join("run");
     let cfg = tiny_config();
     let mut losses = Vec::new();
-    let out = train(
-        &cfg,
-        &pipeline,
-        &prepared,
-        &split,
-        &run,
-        &mut |r| losses.push(r.train_loss),
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let out = Training::new(&prepared, &split, &pipeline, &cfg)
+        .on_epoch(&mut |r| losses.push(r.train_loss))
+        .run(&run)
+        .unwrap();
     assert_eq!(out.epochs_done, 12);
 
     // A service only needs the run directory.

@@ -137,15 +137,10 @@ fn fit(job: &TrainJob, prepared: &[Prepared], split: &Split, dir: &Path) -> Resu
         tracing::info!("{line}");
         rundir::log(dir, &line);
     };
-    let outcome = magnet_model::train::train(
-        &job.train,
-        &job.pipeline,
-        prepared,
-        split,
-        dir,
-        &mut on_epoch,
-        &stop,
-    )?;
+    let outcome = magnet_model::Training::new(prepared, split, &job.pipeline, &job.train)
+        .on_epoch(&mut on_epoch)
+        .stop_on(&stop)
+        .run(dir)?;
     pb.finish_and_clear();
     Ok(outcome)
 }

@@ -27,4 +27,4 @@ pub use error::{ModelError, Result};
 pub use localizer::{Localizer, StreamLocator};
 pub use magnet::{ConvLayer, MagNet, MagNetConfig};
 pub use network::{Arch, Network, NetworkConfig};
-pub use train::{EpochReport, Loss, Schedule, TrainConfig, TrainOutcome, train};
+pub use train::{EpochReport, Loss, Schedule, TrainConfig, TrainOutcome, Training};

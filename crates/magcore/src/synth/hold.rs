@@ -207,11 +207,12 @@ fn trial_angles(t: &Trace) -> Option<([f64; 4], [f64; 4])> {
     };
     let n = t.len().min(q.len());
     let mut rows = Vec::new();
-    for k in 2 * half..n.saturating_sub(2 * half) {
+    let end = n.saturating_sub(2 * half);
+    for (k, qk) in q.iter().enumerate().take(end).skip(2 * half) {
         let (dir, speed) = dir_at(k);
         let turn = wrap(dir_at(k + half).0 - dir_at(k - half).0).abs();
         if speed > 0.5 && turn < 5f64.to_radians() {
-            rows.push(angles(&q[k], dir));
+            rows.push(angles(qk, dir));
         }
     }
     if rows.len() < MIN_SAMPLES {

@@ -28,14 +28,118 @@ pub use config::{EpochReport, Loss, TrainConfig, TrainOutcome, ValRotation, Vali
 pub use fit::fit;
 pub use schedule::{LrState, Schedule};
 
-/// Trains on the traces `split.train` of `data`, validates on `split.val`, and writes the
-/// run directory `run_dir` (artifact, `metrics.jsonl`, `train.json`, `checkpoint/`).
+/// A training run, built in steps as burn's learner is: the data and its split, the feature
+/// pipeline, the settings (which name the network), then optionally a progress callback and
+/// a cancellation flag; [`Training::run`] trains and writes the run directory.
 ///
-/// Features follow `pipeline`; the training rotation applies to the training traces, and to
-/// the validation traces when `val_rotation` is `train` ([`validation_set`]).
-/// The normalizer is fitted on the (rotated) training traces. `on_epoch` is called after
-/// every epoch; setting `stop` ends training after the current batch, with a checkpoint.
-pub fn train(
+/// [`Training::run`] trains on the traces `split.train` of `data`, validates on `split.val`,
+/// and writes `run_dir` (artifact, `metrics.jsonl`, `train.json`, `checkpoint/`). Features
+/// follow the pipeline; the training rotation applies to the training traces, and to the
+/// validation traces when `val_rotation` is `train` ([`validation_set`]). The normalizer is
+/// fitted on the (rotated) training traces.
+///
+/// ```
+/// use magcore::pipeline::Pipeline;
+/// use magcore::split::Split;
+/// use magcore::window::WindowConfig;
+/// use magcore::{Trace, TraceMeta};
+/// use magnet_model::train::{TrainConfig, Training};
+/// use magnet_model::{Arch, ConvLayer};
+///
+/// // Six short toy walks whose field encodes the position.
+/// let walk = |k: usize| {
+///     let (n, x0) = (60, 2.0 * k as f64);
+///     Trace {
+///         meta: TraceMeta { trial: k.to_string(), ..TraceMeta::default() },
+///         rate_hz: 50.0,
+///         t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
+///         mag_ut: (0..n).map(|i| [20.0 + x0, (i as f64 * 0.05).sin(), -45.0].into()).collect(),
+///         acc_ms2: vec![[0.0, 0.0, 9.81].into(); n],
+///         gyro_rads: None,
+///         pos_m: (0..n).map(|i| [x0, i as f64 * 0.02]).collect(),
+///         z_m: None,
+///         world_from_device: None,
+///     }
+/// };
+/// let pipeline = Pipeline::default();
+/// let data: Vec<_> = (0..6).map(|k| pipeline.prepare(&walk(k)).unwrap()).collect();
+/// let split = Split { train: vec![0, 1, 2, 3], val: vec![4], test: vec![5] };
+/// let mut cfg = TrainConfig::new(Arch::S);
+/// cfg.layers = Some(vec![ConvLayer { filters: 4, kernel: 3, dilation: 1 }]);
+/// cfg.window = WindowConfig { len: 16, stride: 8 };
+/// cfg.epochs = 2;
+///
+/// let dir = tempfile::tempdir().unwrap();
+/// let mut epochs = 0;
+/// let out = Training::new(&data, &split, &pipeline, &cfg)
+///     .on_epoch(&mut |_report| epochs += 1)
+///     .run(dir.path())
+///     .unwrap();
+/// assert_eq!((out.epochs_done, epochs), (2, 2));
+/// ```
+pub struct Training<'a> {
+    data: &'a [Prepared],
+    split: &'a Split,
+    pipeline: &'a Pipeline,
+    cfg: &'a TrainConfig,
+    on_epoch: Option<&'a mut dyn FnMut(&EpochReport)>,
+    stop: Option<&'a AtomicBool>,
+}
+
+impl<'a> Training<'a> {
+    /// A training of `data` split by `split`, featurized by `pipeline`, with the settings
+    /// `cfg`; no progress callback, never cancelled.
+    pub fn new(
+        data: &'a [Prepared],
+        split: &'a Split,
+        pipeline: &'a Pipeline,
+        cfg: &'a TrainConfig,
+    ) -> Training<'a> {
+        Training {
+            data,
+            split,
+            pipeline,
+            cfg,
+            on_epoch: None,
+            stop: None,
+        }
+    }
+
+    /// Calls `f` after every epoch with its report.
+    pub fn on_epoch(mut self, f: &'a mut dyn FnMut(&EpochReport)) -> Training<'a> {
+        self.on_epoch = Some(f);
+        self
+    }
+
+    /// Ends training after the current batch, with a checkpoint, once `flag` is set (Ctrl-C,
+    /// a scheduler's signal); the outcome says it was interrupted.
+    pub fn stop_on(mut self, flag: &'a AtomicBool) -> Training<'a> {
+        self.stop = Some(flag);
+        self
+    }
+
+    /// Trains and writes the run directory `run_dir`.
+    pub fn run(self, run_dir: &Path) -> Result<TrainOutcome> {
+        let never = AtomicBool::new(false);
+        let mut quiet = |_: &EpochReport| {};
+        let on_epoch: &mut dyn FnMut(&EpochReport) = match self.on_epoch {
+            Some(f) => f,
+            None => &mut quiet,
+        };
+        train(
+            self.cfg,
+            self.pipeline,
+            self.data,
+            self.split,
+            run_dir,
+            on_epoch,
+            self.stop.unwrap_or(&never),
+        )
+    }
+}
+
+/// The training behind [`Training::run`].
+fn train(
     cfg: &TrainConfig,
     pipeline: &Pipeline,
     data: &[Prepared],
@@ -434,16 +538,10 @@ mod tests {
             cfg.train_rotation = rot.parse().unwrap();
             cfg.rotation_redraw = redraw;
             let mut n = 0;
-            let out = train(
-                &cfg,
-                &pipe,
-                &prepared,
-                &split,
-                d.path(),
-                &mut |_| n += 1,
-                &AtomicBool::new(false),
-            )
-            .unwrap();
+            let out = Training::new(&prepared, &split, &pipe, &cfg)
+                .on_epoch(&mut |_| n += 1)
+                .run(d.path())
+                .unwrap();
             assert_eq!((n, out.epochs_done), (2, 2));
             let loc = Localizer::load(d.path()).unwrap();
             assert_eq!(loc.pipeline(), &pipe);
@@ -458,16 +556,9 @@ mod tests {
             test: vec![],
         };
         let d = tempfile::tempdir().unwrap();
-        let e = train(
-            &tiny(),
-            &pipe,
-            &prepared,
-            &bad,
-            d.path(),
-            &mut |_| {},
-            &AtomicBool::new(false),
-        )
-        .unwrap_err();
+        let e = Training::new(&prepared, &bad, &pipe, &tiny())
+            .run(d.path())
+            .unwrap_err();
         assert!(e.to_string().contains("split.val names trace 9"), "{e}");
     }
 
