@@ -60,25 +60,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         (part(&split.test), Some(part(&split.train)), loaded.label)
     };
     let ev = evaluate::evaluate(&loc, &test, &rot, a.seed, job.test_stride)?;
-    let mean_guess = match &train {
-        Some(tr) => {
-            let set = pipeline.sequences(tr, &RotationSpec::None, 0)?;
-            Some(
-                evaluate::baselines(&set, loc.window(), &ev)?
-                    .mean_guess
-                    .mae_m,
-            )
-        }
-        None => {
-            let nz = loc.normalizer();
-            let errs: Vec<f64> = ev
-                .truth
-                .iter()
-                .map(|t| magcore::geometry::distance(*t, nz.pos_mean))
-                .collect();
-            Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
-        }
-    };
+    let mean_guess = mean_guess(&loc, train.as_deref(), &ev)?;
     let trained = std::fs::read_to_string(a.model.join("metrics.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
@@ -124,6 +106,34 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The mean-position guess's MAE on the evaluated windows: the training traces' mean
+/// position when they are known (the run's own split), else the normalizer's.
+fn mean_guess(
+    loc: &Localizer,
+    train: Option<&[Prepared]>,
+    ev: &evaluate::Evaluation,
+) -> Result<Option<f64>> {
+    Ok(match train {
+        Some(tr) => {
+            let set = loc.pipeline().sequences(tr, &RotationSpec::None, 0)?;
+            Some(
+                evaluate::baselines(&set, loc.window(), ev)?
+                    .mean_guess
+                    .mae_m,
+            )
+        }
+        None => {
+            let nz = loc.normalizer();
+            let errs: Vec<f64> = ev
+                .truth
+                .iter()
+                .map(|t| magcore::geometry::distance(*t, nz.pos_mean))
+                .collect();
+            Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
+        }
+    })
 }
 
 /// Fits the uncertainty head on the validation traces `val`, writes it into the run
