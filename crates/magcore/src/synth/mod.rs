@@ -47,6 +47,7 @@ pub mod field;
 pub mod field_level;
 pub mod field_sources;
 pub mod field_stats;
+mod harmonic;
 pub mod hold;
 pub mod magpie_writer;
 pub mod presets;
