@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 
+use crate::job;
+
 /// magcli: magnetic indoor positioning with MagNet (CNN regression on magnetometer windows).
 #[derive(Debug, Parser)]
 #[command(name = "magcli", version, about, long_about = None, propagate_version = true)]
@@ -216,20 +218,28 @@ pub struct TrainArgs {
     /// [default: s].
     #[arg(long, value_name = "s|xl|cnn|lstm")]
     pub model: Option<String>,
-    /// Maximum epochs (early stopping may end sooner) [default: 60].
-    #[arg(long, value_name = "N")]
+    /// Maximum epochs (early stopping may end sooner) [default: job::DEFAULT_EPOCHS].
+    #[arg(long, value_name = "N", help = format!(
+        "Maximum epochs (early stopping may end sooner) [default: {}]", job::DEFAULT_EPOCHS))]
     pub epochs: Option<usize>,
     /// Early stopping: end after N epochs without a new best validation error (0 = never)
-    /// [default: 10].
-    #[arg(long, value_name = "N")]
+    /// [default: job::DEFAULT_PATIENCE].
+    #[arg(long, value_name = "N", help = format!(
+        "Early stopping: end after N epochs without a new best validation error (0 = never) \
+         [default: {}]", job::DEFAULT_PATIENCE))]
     pub patience: Option<usize>,
-    /// Epochs always trained before early stopping may end the run [default: 15, at most
-    /// --epochs].
-    #[arg(long, value_name = "N")]
+    /// Epochs always trained before early stopping may end the run [default:
+    /// job::DEFAULT_MIN_EPOCHS, at most --epochs].
+    #[arg(long, value_name = "N", help = format!(
+        "Epochs always trained before early stopping may end the run [default: {}, at most \
+         --epochs]", job::DEFAULT_MIN_EPOCHS))]
     pub min_epochs: Option<usize>,
     /// Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or
-    /// plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: plateau:0.5:4:0.00001].
-    #[arg(long, value_name = "SPEC")]
+    /// plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: job::DEFAULT_SCHEDULE].
+    #[arg(long, value_name = "SPEC", help = format!(
+        "Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or \
+         plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: {}]",
+        job::DEFAULT_SCHEDULE))]
     pub schedule: Option<String>,
     /// Validation data: none = unrotated, train = under the training rotation (a random one
     /// drawn once, seeded) [default: train].
@@ -259,14 +269,18 @@ pub struct TrainArgs {
     /// Continue a killed or interrupted run from its last checkpoint.
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["building", "data", "out"])]
     pub resume: Option<PathBuf>,
-    /// Batch size [default: 64].
-    #[arg(long, value_name = "N")]
+    /// Batch size [default: the library's `TrainConfig::new`].
+    #[arg(long, value_name = "N", help = format!(
+        "Batch size [default: {}]", job::library_defaults().batch_size))]
     pub batch_size: Option<usize>,
-    /// Learning rate [default: 0.001].
-    #[arg(long, value_name = "LR")]
+    /// Learning rate [default: the library's `TrainConfig::new`].
+    #[arg(long, value_name = "LR", help = format!(
+        "Learning rate [default: {}]", job::library_defaults().lr))]
     pub lr: Option<f64>,
-    /// Window stride of the training windows in samples [default: 20].
-    #[arg(long, value_name = "N")]
+    /// Window stride of the training windows in samples [default: job::DEFAULT_TRAIN_STRIDE].
+    #[arg(long, value_name = "N", help = format!(
+        "Window stride of the training windows in samples [default: {}]",
+        job::DEFAULT_TRAIN_STRIDE))]
     pub stride: Option<usize>,
     /// Longer context: average the features over blocks of N samples before windowing
     /// (5: 10 Hz, a 200-sample window spans 20 s; window, stride and test stride then
@@ -353,8 +367,10 @@ pub struct SweepArgs {
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub seeds: u64,
     /// Maximum epochs per training (early stopping as `magcli train`; validation under the
-    /// training rotation) [default: 60].
-    #[arg(long, value_name = "N")]
+    /// training rotation) [default: job::DEFAULT_EPOCHS].
+    #[arg(long, value_name = "N", help = format!(
+        "Maximum epochs per training (early stopping as `magcli train`; validation under the \
+         training rotation) [default: {}]", job::DEFAULT_EPOCHS))]
     pub epochs: Option<usize>,
     /// TOML experiment file with training settings.
     #[arg(long, value_name = "FILE.toml")]
@@ -540,4 +556,53 @@ pub struct ExportArgs {
     /// Batch size N baked into the graph (shapes are static).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub batch: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The help line of `--flag` of subcommand `sub`.
+    fn help_of(sub: &str, flag: &str) -> String {
+        let cmd = Cli::command();
+        let sub = cmd.find_subcommand(sub).expect("subcommand");
+        let arg = sub
+            .get_arguments()
+            .find(|a| a.get_long() == Some(flag))
+            .expect("flag");
+        arg.get_help().map(|h| h.to_string()).unwrap_or_default()
+    }
+
+    #[test]
+    fn help_defaults_are_the_defaults_the_job_resolves() {
+        let lib = job::library_defaults();
+        for (sub, flag, value) in [
+            ("train", "epochs", job::DEFAULT_EPOCHS.to_string()),
+            ("train", "patience", job::DEFAULT_PATIENCE.to_string()),
+            ("train", "min-epochs", job::DEFAULT_MIN_EPOCHS.to_string()),
+            ("train", "schedule", job::DEFAULT_SCHEDULE.to_string()),
+            ("train", "stride", job::DEFAULT_TRAIN_STRIDE.to_string()),
+            ("train", "batch-size", lib.batch_size.to_string()),
+            ("train", "lr", lib.lr.to_string()),
+            ("sweep", "epochs", job::DEFAULT_EPOCHS.to_string()),
+        ] {
+            let help = help_of(sub, flag);
+            assert!(
+                help.contains(&format!("[default: {value}")),
+                "{sub} --{flag}: {help}"
+            );
+        }
+        // And they are what a job resolves to with no flag and no file.
+        let t = job::resolve_train(&crate::settings::ExperimentFile::default()).unwrap();
+        assert_eq!(
+            (t.epochs, t.patience, t.min_epochs, t.batch_size, t.lr),
+            (
+                job::DEFAULT_EPOCHS,
+                job::DEFAULT_PATIENCE,
+                job::DEFAULT_MIN_EPOCHS,
+                lib.batch_size,
+                lib.lr
+            )
+        );
+    }
 }

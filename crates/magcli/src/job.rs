@@ -150,8 +150,14 @@ impl TrainJob {
     }
 }
 
+/// The library's defaults that the command line keeps as they are (batch size, learning
+/// rate, weight decay): [`TrainConfig::new`] of MagNetS. The help text reads them here.
+pub fn library_defaults() -> TrainConfig {
+    TrainConfig::new(Arch::S)
+}
+
 /// The training settings: network, optimizer, windows, rotation, seed.
-fn resolve_train(f: &ExperimentFile) -> Result<TrainConfig> {
+pub(crate) fn resolve_train(f: &ExperimentFile) -> Result<TrainConfig> {
     let arch: Arch = parse("--model", f.model.as_deref().unwrap_or("s"))?;
     let mut t = TrainConfig::new(arch);
     t.layers = f.layers.clone();
