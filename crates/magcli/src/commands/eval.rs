@@ -93,13 +93,12 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             _ => "epochs unknown".into(),
         };
         println!(
-            "{label}: MAE {} (median {:.2}, p90 {:.2}, {} windows, {} traces), rotation {rot}, mean-position guess {}, model trained {trained}",
+            "{label}: MAE {} (median {:.2}, p90 {:.2}, {} windows, {} traces), rotation {rot}, mean-position guess {mean_guess:.2} m, model trained {trained}",
             evaluate::mae_text(ev.stats.mae_m, ev.mae_ci),
             ev.stats.median_m,
             ev.stats.p90_m,
             ev.stats.n,
             ev.set.len(),
-            mean_guess.map_or("-".into(), |g| format!("{g:.2} m"))
         );
         if let Some(u) = &unc {
             println!("{}", u.summary());
@@ -114,15 +113,13 @@ fn mean_guess(
     loc: &Localizer,
     train: Option<&[Prepared]>,
     ev: &evaluate::Evaluation,
-) -> Result<Option<f64>> {
+) -> Result<f64> {
     Ok(match train {
         Some(tr) => {
             let set = loc.pipeline().sequences(tr, &RotationSpec::None, 0)?;
-            Some(
-                evaluate::baselines(&set, loc.window(), ev)?
-                    .mean_guess
-                    .mae_m,
-            )
+            evaluate::baselines(&set, loc.window(), ev)?
+                .mean_guess
+                .mae_m
         }
         None => {
             let nz = loc.normalizer();
@@ -131,7 +128,7 @@ fn mean_guess(
                 .iter()
                 .map(|t| magcore::geometry::distance(*t, nz.pos_mean))
                 .collect();
-            Some(errs.iter().sum::<f64>() / errs.len().max(1) as f64)
+            errs.iter().sum::<f64>() / errs.len().max(1) as f64
         }
     })
 }

@@ -116,6 +116,16 @@ impl Default for WalkParams {
 }
 
 impl WalkParams {
+    /// The re-grips of a walk of `duration` s, from the end of its start on.
+    fn regrips(&self, duration: f64, rng: &mut SimRng) -> Vec<Regrip> {
+        regrips(
+            self.regrips_per_min,
+            self.stand_s + self.start_ramp_s,
+            duration,
+            rng,
+        )
+    }
+
     /// Checks the ranges; errors name the key (`walk.<name>`).
     pub fn validate(&self) -> Result<()> {
         let check = Checks("walk.");
@@ -209,7 +219,7 @@ pub fn simulate(
     );
     let speed = SpeedProfile::new(&line, v_cruise, p);
     let gait = Gait::draw(building, p, f, None, rng);
-    let regrips = regrips(p.regrips_per_min, p.stand_s + p.start_ramp_s, duration, rng);
+    let regrips = p.regrips(duration, rng);
     let (pos, att) = trajectory(
         &line,
         &speed,
@@ -260,7 +270,7 @@ pub fn simulate_path(
     let walking_s: f64 = speed.v.iter().map(|v| SpeedProfile::DS / v.max(0.1)).sum();
     let duration = p.stand_s + p.start_ramp_s + walking_s + 10.0 * STOP_M / v_cruise;
     let gait = Gait::draw(building, p, f, heading_offset_rad, rng);
-    let regrips = regrips(p.regrips_per_min, p.stand_s + p.start_ramp_s, duration, rng);
+    let regrips = p.regrips(duration, rng);
     let max = (duration / H).ceil() as usize + 2;
     let (pos, att) = trajectory(&line, &speed, &gait, &regrips, p, Length::PathEnd(max), rng);
     let n_out = pos.len().saturating_sub(2) / 2;
