@@ -7,7 +7,7 @@ use magloc::magcore::rotation::RotationSpec;
 use magloc::magcore::split::Split;
 use magloc::magcore::synth::{self, Preset};
 use magloc::magcore::{FeatureSet, WindowConfig};
-use magloc::magnet_model::train::{TrainConfig, Training};
+use magloc::magnet_model::train::{Schedule, TrainConfig, Training, ValRotation};
 use magloc::magnet_model::{Arch, ConvLayer, Localizer};
 
 fn tiny_config() -> TrainConfig {
@@ -29,7 +29,9 @@ fn tiny_config() -> TrainConfig {
             dilation: 16,
         },
     ]);
-    cfg.epochs = 12;
+    (cfg.epochs, cfg.min_epochs) = (12, 0);
+    cfg.schedule = Schedule::Constant;
+    cfg.val_rotation = ValRotation::None;
     cfg.lr = 3e-3;
     cfg.patience = 0;
     cfg.batch_size = 32;

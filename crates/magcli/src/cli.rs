@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::job;
+use crate::settings::TrainSettings;
 
 /// magcli: magnetic indoor positioning with MagNet (CNN regression on magnetometer windows).
 #[derive(Debug, Parser)]
@@ -211,82 +211,18 @@ pub struct PrepArgs {
 pub struct TrainArgs {
     #[command(flatten)]
     pub source: DataArgs,
-    /// Input features: inv = (|M|, M·g), rotation invariant; raw = (Mx, My, Mz).
-    #[arg(long, value_name = "inv|raw")]
-    pub features: Option<String>,
-    /// Network: s = MagNetS, xl = MagNetXL, cnn = plain CNN baseline, lstm = LSTM baseline
-    /// [default: s].
-    #[arg(long, value_name = "s|xl|cnn|lstm")]
-    pub model: Option<String>,
-    /// Maximum epochs (early stopping may end sooner) [default: job::DEFAULT_EPOCHS].
-    #[arg(long, value_name = "N", help = format!(
-        "Maximum epochs (early stopping may end sooner) [default: {}]", job::DEFAULT_EPOCHS))]
-    pub epochs: Option<usize>,
-    /// Early stopping: end after N epochs without a new best validation error (0 = never)
-    /// [default: job::DEFAULT_PATIENCE].
-    #[arg(long, value_name = "N", help = format!(
-        "Early stopping: end after N epochs without a new best validation error (0 = never) \
-         [default: {}]", job::DEFAULT_PATIENCE))]
-    pub patience: Option<usize>,
-    /// Epochs always trained before early stopping may end the run [default:
-    /// job::DEFAULT_MIN_EPOCHS, at most --epochs].
-    #[arg(long, value_name = "N", help = format!(
-        "Epochs always trained before early stopping may end the run [default: {}, at most \
-         --epochs]", job::DEFAULT_MIN_EPOCHS))]
-    pub min_epochs: Option<usize>,
-    /// Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or
-    /// plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: job::DEFAULT_SCHEDULE].
-    #[arg(long, value_name = "SPEC", help = format!(
-        "Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or \
-         plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: {}]",
-        job::DEFAULT_SCHEDULE))]
-    pub schedule: Option<String>,
-    /// Validation data: none = unrotated, train = under the training rotation (a random one
-    /// drawn once, seeded) [default: train].
-    #[arg(long, value_name = "none|train")]
-    pub val_rotation: Option<String>,
-    /// Rotation of the training data: none, fixed:AXIS:DEG (AXIS x|y|z|all) or
-    /// random:SIGMA_DEG[:PERIOD_S] [default: none].
-    #[arg(long, value_name = "SPEC")]
-    pub train_rotation: Option<String>,
-    /// Redraw random training rotations every epoch (augmentation) instead of once.
-    #[arg(long)]
-    pub redraw_rotation: bool,
-    /// Augment the training windows, drawn anew every epoch: none, or comma-separated
-    /// stretch=S (time stretch up to 1+S), offset=UT (per-window channel offset, µT s.d.),
-    /// gain=G (per-window channel gain s.d.), e.g. stretch=0.15,offset=1.5 [default: none].
-    #[arg(long, value_name = "SPEC")]
-    pub augment: Option<String>,
+    /// The training settings given as flags (the keys of an experiment file).
+    #[command(flatten)]
+    pub settings: TrainSettings,
     /// TOML experiment file; flags given here override it.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// Run directory [default: runs/<building>-<features>-<model>-<seed>].
     #[arg(long, value_name = "RUN_DIR")]
     pub out: Option<PathBuf>,
-    /// Seed of split, initialization and shuffling [default: 0].
-    #[arg(long, value_name = "N")]
-    pub seed: Option<u64>,
     /// Continue a killed or interrupted run from its last checkpoint.
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["building", "data", "out"])]
     pub resume: Option<PathBuf>,
-    /// Batch size [default: the library's `TrainConfig::new`].
-    #[arg(long, value_name = "N", help = format!(
-        "Batch size [default: {}]", job::library_defaults().batch_size))]
-    pub batch_size: Option<usize>,
-    /// Learning rate [default: the library's `TrainConfig::new`].
-    #[arg(long, value_name = "LR", help = format!(
-        "Learning rate [default: {}]", job::library_defaults().lr))]
-    pub lr: Option<f64>,
-    /// Window stride of the training windows in samples [default: job::DEFAULT_TRAIN_STRIDE].
-    #[arg(long, value_name = "N", help = format!(
-        "Window stride of the training windows in samples [default: {}]",
-        job::DEFAULT_TRAIN_STRIDE))]
-    pub stride: Option<usize>,
-    /// Longer context: average the features over blocks of N samples before windowing
-    /// (5: 10 Hz, a 200-sample window spans 20 s; window, stride and test stride then
-    /// count blocks) [default: 1, the paper's 50 Hz].
-    #[arg(long, value_name = "N")]
-    pub decimate: Option<usize>,
     /// Machine-readable JSON (the metrics) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -367,10 +303,10 @@ pub struct SweepArgs {
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub seeds: u64,
     /// Maximum epochs per training (early stopping as `magcli train`; validation under the
-    /// training rotation) [default: job::DEFAULT_EPOCHS].
+    /// training rotation) [default: the library's TrainConfig::DEFAULT_EPOCHS].
     #[arg(long, value_name = "N", help = format!(
         "Maximum epochs per training (early stopping as `magcli train`; validation under the \
-         training rotation) [default: {}]", job::DEFAULT_EPOCHS))]
+         training rotation) [default: {}]", magnet_model::TrainConfig::DEFAULT_EPOCHS))]
     pub epochs: Option<usize>,
     /// TOML experiment file with training settings.
     #[arg(long, value_name = "FILE.toml")]
@@ -561,6 +497,7 @@ pub struct ExportArgs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::job;
 
     /// The help line of `--flag` of subcommand `sub`.
     fn help_of(sub: &str, flag: &str) -> String {
@@ -575,16 +512,21 @@ mod tests {
 
     #[test]
     fn help_defaults_are_the_defaults_the_job_resolves() {
-        let lib = job::library_defaults();
+        // What a job resolves to with no flag and no file ...
+        let t = job::resolve_train(&TrainSettings::default()).unwrap();
+        // ... is the library's default, and the help text prints it.
+        let lib = magnet_model::TrainConfig::new(magnet_model::Arch::S);
+        assert_eq!(t, lib, "a job with nothing given is the library's default");
         for (sub, flag, value) in [
-            ("train", "epochs", job::DEFAULT_EPOCHS.to_string()),
-            ("train", "patience", job::DEFAULT_PATIENCE.to_string()),
-            ("train", "min-epochs", job::DEFAULT_MIN_EPOCHS.to_string()),
-            ("train", "schedule", job::DEFAULT_SCHEDULE.to_string()),
-            ("train", "stride", job::DEFAULT_TRAIN_STRIDE.to_string()),
-            ("train", "batch-size", lib.batch_size.to_string()),
-            ("train", "lr", lib.lr.to_string()),
-            ("sweep", "epochs", job::DEFAULT_EPOCHS.to_string()),
+            ("train", "epochs", t.epochs.to_string()),
+            ("train", "patience", t.patience.to_string()),
+            ("train", "min-epochs", t.min_epochs.to_string()),
+            ("train", "schedule", t.schedule.to_string()),
+            ("train", "val-rotation", t.val_rotation.to_string()),
+            ("train", "stride", t.window.stride.to_string()),
+            ("train", "batch-size", t.batch_size.to_string()),
+            ("train", "lr", t.lr.to_string()),
+            ("sweep", "epochs", t.epochs.to_string()),
         ] {
             let help = help_of(sub, flag);
             assert!(
@@ -592,17 +534,5 @@ mod tests {
                 "{sub} --{flag}: {help}"
             );
         }
-        // And they are what a job resolves to with no flag and no file.
-        let t = job::resolve_train(&crate::settings::ExperimentFile::default()).unwrap();
-        assert_eq!(
-            (t.epochs, t.patience, t.min_epochs, t.batch_size, t.lr),
-            (
-                job::DEFAULT_EPOCHS,
-                job::DEFAULT_PATIENCE,
-                job::DEFAULT_MIN_EPOCHS,
-                lib.batch_size,
-                lib.lr
-            )
-        );
     }
 }

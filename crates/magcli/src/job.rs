@@ -15,24 +15,10 @@ use serde::{Deserialize, Serialize};
 use crate::cli::DataArgs;
 use crate::data::{self, Loaded, MAGPIE_BUILDINGS};
 use crate::exit::usage;
-use crate::settings::{ExperimentFile, parse};
+use crate::settings::{TrainSettings, parse};
 
 /// Default stride of test windows (1 s at 50 Hz).
 pub const DEFAULT_TEST_STRIDE: usize = 50;
-/// Default maximum number of epochs of `magcli train` (and of sweeps): early stopping ends
-/// most runs sooner.
-pub const DEFAULT_EPOCHS: usize = 60;
-/// Default early-stopping patience: epochs without a new best validation error.
-pub const DEFAULT_PATIENCE: usize = 10;
-/// Default number of epochs always trained before early stopping may end a run.
-pub const DEFAULT_MIN_EPOCHS: usize = 15;
-/// Default learning-rate schedule: halve the rate after 4 epochs without a new best, down
-/// to 1e-5 (with patience 10, a run stops after two reductions gave nothing).
-pub const DEFAULT_SCHEDULE: &str = "plateau:0.5:4:0.00001";
-/// Default stride of training windows (0.4 s): overlapping windows 10 samples apart add
-/// little but time on a 2-core CPU.
-pub const DEFAULT_TRAIN_STRIDE: usize = 20;
-
 /// Name of the resolved job inside a run directory.
 pub const JOB_FILE: &str = "job.json";
 
@@ -45,7 +31,7 @@ pub struct TrainOverrides {
     pub config: Option<PathBuf>,
     /// The given settings under the experiment file's keys; `None` = not given, so the
     /// file's value or the default applies.
-    pub given: ExperimentFile,
+    pub given: TrainSettings,
 }
 
 /// Everything a training run needs, resolved.
@@ -78,7 +64,7 @@ impl TrainJob {
         let f = a
             .given
             .clone()
-            .over(ExperimentFile::load_opt(a.config.as_deref())?);
+            .over(TrainSettings::load_opt(a.config.as_deref())?)?;
         let building = a.source.building.clone().or(f.building.clone());
         let mut data = a.source.data.clone().or(f.data.clone());
         match (&building, &data) {
@@ -150,27 +136,33 @@ impl TrainJob {
     }
 }
 
-/// The library's defaults that the command line keeps as they are (batch size, learning
-/// rate, weight decay): [`TrainConfig::new`] of MagNetS. The help text reads them here.
-pub fn library_defaults() -> TrainConfig {
-    TrainConfig::new(Arch::S)
-}
-
-/// The training settings: network, optimizer, windows, rotation, seed.
-pub(crate) fn resolve_train(f: &ExperimentFile) -> Result<TrainConfig> {
+/// The training settings: network, optimizer, windows, rotation, seed. What is not given is
+/// the library's default ([`TrainConfig::new`]); two defaults bend to what is given (given
+/// values are checked as given): the minimum epochs to at most `epochs`, the plateau
+/// schedule's floor to at most `lr`.
+pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
     let arch: Arch = parse("--model", f.model.as_deref().unwrap_or("s"))?;
-    let mut t = TrainConfig::new(arch);
-    t.layers = f.layers.clone();
-    t.epochs = f.epochs.unwrap_or(DEFAULT_EPOCHS);
-    t.batch_size = f.batch_size.unwrap_or(t.batch_size);
-    t.lr = f.lr.unwrap_or(t.lr);
-    t.weight_decay = f.weight_decay.unwrap_or(t.weight_decay);
-    t.patience = f.patience.unwrap_or(DEFAULT_PATIENCE);
-    // The defaults bend to a short run or a small rate; given values are checked as given.
-    t.min_epochs = f.min_epochs.unwrap_or(DEFAULT_MIN_EPOCHS.min(t.epochs));
+    let d = TrainConfig::new(arch);
+    let mut t = TrainConfig {
+        layers: f.layers.clone(),
+        epochs: f.epochs.unwrap_or(d.epochs),
+        batch_size: f.batch_size.unwrap_or(d.batch_size),
+        lr: f.lr.unwrap_or(d.lr),
+        weight_decay: f.weight_decay.unwrap_or(d.weight_decay),
+        patience: f.patience.unwrap_or(d.patience),
+        seed: f.seed.unwrap_or(d.seed),
+        window: WindowConfig {
+            len: f.window.unwrap_or(d.window.len),
+            stride: f.stride.unwrap_or(d.window.stride),
+        },
+        rotation_redraw: f.redraw_rotation.unwrap_or(d.rotation_redraw),
+        max_train_windows: f.max_train_windows.or(d.max_train_windows),
+        ..d
+    };
+    t.min_epochs = f.min_epochs.unwrap_or(d.min_epochs.min(t.epochs));
     t.schedule = match f.schedule.as_deref() {
         Some(s) => parse("--schedule", s)?,
-        None => match parse("--schedule", DEFAULT_SCHEDULE)? {
+        None => match d.schedule {
             Schedule::Plateau {
                 factor,
                 patience,
@@ -183,28 +175,21 @@ pub(crate) fn resolve_train(f: &ExperimentFile) -> Result<TrainConfig> {
             other => other,
         },
     };
-    t.val_rotation = parse(
-        "--val-rotation",
-        f.val_rotation.as_deref().unwrap_or("train"),
-    )?;
-    t.seed = f.seed.unwrap_or(0);
-    t.window = WindowConfig {
-        len: f.window.unwrap_or(200),
-        stride: f.stride.unwrap_or(DEFAULT_TRAIN_STRIDE),
-    };
-    t.train_rotation = parse::<RotationSpec>(
-        "--train-rotation",
-        f.train_rotation.as_deref().unwrap_or("none"),
-    )?;
-    t.rotation_redraw = f.redraw_rotation.unwrap_or(false);
-    t.augment = parse("--augment", f.augment.as_deref().unwrap_or("none"))?;
-    t.max_train_windows = f.max_train_windows;
+    if let Some(v) = &f.val_rotation {
+        t.val_rotation = parse("--val-rotation", v)?;
+    }
+    if let Some(r) = &f.train_rotation {
+        t.train_rotation = parse::<RotationSpec>("--train-rotation", r)?;
+    }
+    if let Some(a) = &f.augment {
+        t.augment = parse("--augment", a)?;
+    }
     t.check().map_err(|e| usage(e.to_string()))?;
     Ok(t)
 }
 
 /// The feature pipeline of `features`: gravity, decimation.
-fn resolve_pipeline(features: FeatureSet, f: &ExperimentFile) -> Result<Pipeline> {
+fn resolve_pipeline(features: FeatureSet, f: &TrainSettings) -> Result<Pipeline> {
     let pipeline = Pipeline {
         features,
         gravity: f.gravity.unwrap_or_default(),

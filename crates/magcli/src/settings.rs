@@ -1,13 +1,20 @@
-//! Settings resolve in one place: command-line flags over a TOML experiment file over defaults.
+//! Settings resolve in one place: command-line flags over a TOML experiment file over the
+//! library's defaults ([`TrainSettings`]).
 //! Unknown keys and bad values are errors naming the key and the allowed values.
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use clap::Args;
+use magnet_model::TrainConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::exit::usage;
 
-/// A TOML experiment file (every key optional). Example:
+/// The settings of a training: every key optional, `None` = not given. One type is both the
+/// flags of `magcli train` (flattened into its arguments; the keys without a flag are
+/// `arg(skip)`) and the TOML experiment file, and [`TrainSettings::over`] merges them by one
+/// rule; the defaults are the library's ([`magnet_model::TrainConfig::new`]), which the help
+/// text prints. Adding a training option is a field here plus its use. Example file:
 ///
 /// ```toml
 /// building = "sim-csl"
@@ -23,61 +30,108 @@ use crate::exit::usage;
 /// cutoff_hz = 0.5
 /// zero_phase = true
 /// ```
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, Args)]
 #[serde(deny_unknown_fields)]
-pub struct ExperimentFile {
-    /// Synthetic preset or MagPIE building.
+pub struct TrainSettings {
+    /// Synthetic preset or MagPIE building (the flag is `--building` of the data arguments).
+    #[arg(skip)]
     pub building: Option<String>,
-    /// Data path.
+    /// Data path (the flag is `--data`).
+    #[arg(skip)]
     pub data: Option<PathBuf>,
-    /// Data format: auto, magpie, ilc, csv.
+    /// Data format: auto, magpie, ilc, csv (the flag is `--format`).
+    #[arg(skip)]
     pub format: Option<String>,
-    /// inv or raw.
+    /// Input features: inv = (|M|, M·g), rotation invariant; raw = (Mx, My, Mz).
+    #[arg(long, value_name = "inv|raw")]
     pub features: Option<String>,
-    /// s, xl, cnn, lstm.
+    /// Network: s = MagNetS, xl = MagNetXL, cnn = plain CNN baseline, lstm = LSTM baseline
+    /// [default: s].
+    #[arg(long, value_name = "s|xl|cnn|lstm")]
     pub model: Option<String>,
-    /// Maximum epochs.
+    /// Maximum epochs (early stopping may end sooner).
+    #[arg(long, value_name = "N", help = format!(
+        "Maximum epochs (early stopping may end sooner) [default: {}]", TrainConfig::DEFAULT_EPOCHS))]
     pub epochs: Option<usize>,
+    /// Early stopping: end after N epochs without a new best validation error (0 = never).
+    #[arg(long, value_name = "N", help = format!(
+        "Early stopping: end after N epochs without a new best validation error (0 = never) \
+         [default: {}]", TrainConfig::DEFAULT_PATIENCE))]
+    pub patience: Option<usize>,
+    /// Epochs always trained before early stopping may end the run.
+    #[arg(long, value_name = "N", help = format!(
+        "Epochs always trained before early stopping may end the run [default: {}, at most \
+         --epochs]", TrainConfig::DEFAULT_MIN_EPOCHS))]
+    pub min_epochs: Option<usize>,
+    /// Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or
+    /// plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau).
+    #[arg(long, value_name = "SPEC", help = format!(
+        "Learning-rate schedule: constant, cosine[:MIN_LR], step:EVERY:GAMMA or \
+         plateau[:FACTOR[:PATIENCE[:MIN_LR]]] (reduce on plateau) [default: {}]",
+        TrainConfig::DEFAULT_SCHEDULE))]
+    pub schedule: Option<String>,
+    /// Validation data: none = unrotated, train = under the training rotation (a random one
+    /// drawn once, seeded).
+    #[arg(long, value_name = "none|train", help = format!(
+        "Validation data: none = unrotated, train = under the training rotation (a random one \
+         drawn once, seeded) [default: {}]", TrainConfig::DEFAULT_VAL_ROTATION))]
+    pub val_rotation: Option<String>,
+    /// Rotation of the training data: none, fixed:AXIS:DEG (AXIS x|y|z|all) or
+    /// random:SIGMA_DEG[:PERIOD_S] [default: none].
+    #[arg(long, value_name = "SPEC")]
+    pub train_rotation: Option<String>,
+    /// Redraw random training rotations every epoch (augmentation) instead of once.
+    #[arg(long, num_args = 0, default_missing_value = "true")]
+    pub redraw_rotation: Option<bool>,
+    /// Augment the training windows, drawn anew every epoch: none, or comma-separated
+    /// stretch=S (time stretch up to 1+S), offset=UT (per-window channel offset, µT s.d.),
+    /// gain=G (per-window channel gain s.d.), e.g. stretch=0.15,offset=1.5 [default: none].
+    #[arg(long, value_name = "SPEC")]
+    pub augment: Option<String>,
+    /// Seed of split, initialization and shuffling [default: 0].
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
     /// Batch size.
+    #[arg(long, value_name = "N", help = format!(
+        "Batch size [default: {}]", TrainConfig::DEFAULT_BATCH_SIZE))]
     pub batch_size: Option<usize>,
     /// Learning rate.
+    #[arg(long, value_name = "LR", help = format!(
+        "Learning rate [default: {}]", TrainConfig::DEFAULT_LR))]
     pub lr: Option<f64>,
-    /// Adam weight decay.
+    /// Adam weight decay [default: 0].
+    #[arg(skip)]
     pub weight_decay: Option<f64>,
-    /// Early-stopping patience in epochs.
-    pub patience: Option<usize>,
-    /// Epochs before early stopping may end a run.
-    pub min_epochs: Option<usize>,
-    /// Learning-rate schedule spec (constant, cosine[:MIN_LR], step:EVERY:GAMMA,
-    /// plateau[:FACTOR[:PATIENCE[:MIN_LR]]]).
-    pub schedule: Option<String>,
-    /// Validation rotation: none or train.
-    pub val_rotation: Option<String>,
-    /// Seed.
-    pub seed: Option<u64>,
-    /// Training rotation spec.
-    pub train_rotation: Option<String>,
-    /// Redraw random training rotations every epoch.
-    pub redraw_rotation: Option<bool>,
-    /// Training-window augmentation spec (none, or stretch=S,offset=UT,gain=G).
-    pub augment: Option<String>,
-    /// Window length in samples.
+    /// Window length in samples [default: the paper's 200].
+    #[arg(skip)]
     pub window: Option<usize>,
-    /// Training window stride.
+    /// Window stride of the training windows in samples.
+    #[arg(long, value_name = "N", help = format!(
+        "Window stride of the training windows in samples [default: {}]",
+        TrainConfig::DEFAULT_WINDOW.stride))]
     pub stride: Option<usize>,
-    /// Average the features over blocks of this many samples (longer context; 1 = none).
+    /// Longer context: average the features over blocks of N samples before windowing
+    /// (5: 10 Hz, a 200-sample window spans 20 s; window, stride and test stride then
+    /// count blocks) [default: 1, the paper's 50 Hz].
+    #[arg(long, value_name = "N")]
     pub decimate: Option<usize>,
-    /// Test window stride.
+    /// Test window stride [default: 50, 1 s at 50 Hz].
+    #[arg(skip)]
     pub test_stride: Option<usize>,
-    /// Split: auto, fraction:TRAIN:VAL, or a manifest path.
+    /// Split: auto, fraction:TRAIN:VAL, by-path[:TRAIN:VAL], or a manifest path.
+    #[arg(skip)]
     pub split: Option<String>,
     /// Gravity estimator.
+    #[arg(skip)]
     pub gravity: Option<magcore::gravity::GravityConfig>,
     /// Custom layer table of MagNet (filters, kernel, dilation per layer).
+    #[arg(skip)]
     pub layers: Option<Vec<magnet_model::ConvLayer>>,
     /// Cap on training windows per epoch (for quick runs).
+    #[arg(skip)]
     pub max_train_windows: Option<usize>,
     /// Cluster options of `magcli sweep --launcher slurm`.
+    #[arg(skip)]
     pub slurm: Option<SlurmFile>,
 }
 
@@ -94,7 +148,7 @@ pub struct ExperimentFile {
 /// max_parallel = 100
 /// extra = ["--qos=normal", "--constraint=avx2"]
 /// ```
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SlurmFile {
     /// Partition.
@@ -113,8 +167,8 @@ pub struct SlurmFile {
     pub extra: Option<Vec<String>>,
 }
 
-impl ExperimentFile {
-    /// Reads and checks a TOML file; unknown keys are errors naming the key.
+impl TrainSettings {
+    /// Reads and checks a TOML experiment file; unknown keys are errors naming the key.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| usage(format!("--config {}: {e}", path.display())))?;
@@ -126,36 +180,21 @@ impl ExperimentFile {
         path.map_or_else(|| Ok(Self::default()), Self::load)
     }
 
-    /// These settings over `file`'s: each key set here wins, the others are the file's.
-    pub fn over(self, file: ExperimentFile) -> ExperimentFile {
-        ExperimentFile {
-            building: self.building.or(file.building),
-            data: self.data.or(file.data),
-            format: self.format.or(file.format),
-            features: self.features.or(file.features),
-            model: self.model.or(file.model),
-            epochs: self.epochs.or(file.epochs),
-            batch_size: self.batch_size.or(file.batch_size),
-            lr: self.lr.or(file.lr),
-            weight_decay: self.weight_decay.or(file.weight_decay),
-            patience: self.patience.or(file.patience),
-            min_epochs: self.min_epochs.or(file.min_epochs),
-            schedule: self.schedule.or(file.schedule),
-            val_rotation: self.val_rotation.or(file.val_rotation),
-            seed: self.seed.or(file.seed),
-            train_rotation: self.train_rotation.or(file.train_rotation),
-            redraw_rotation: self.redraw_rotation.or(file.redraw_rotation),
-            augment: self.augment.or(file.augment),
-            window: self.window.or(file.window),
-            stride: self.stride.or(file.stride),
-            decimate: self.decimate.or(file.decimate),
-            test_stride: self.test_stride.or(file.test_stride),
-            split: self.split.or(file.split),
-            gravity: self.gravity.or(file.gravity),
-            layers: self.layers.or(file.layers),
-            max_train_windows: self.max_train_windows.or(file.max_train_windows),
-            slurm: self.slurm.or(file.slurm),
-        }
+    /// These settings over `file`'s, the one merge rule: each key set here wins, the others
+    /// are the file's (a table such as `gravity` is taken whole). It works on the serialized
+    /// keys (TOML tables, which leave out what is not given and keep NaN a number), so a new
+    /// field merges without code here.
+    pub fn over(self, file: TrainSettings) -> Result<TrainSettings> {
+        let table = |s: &TrainSettings| match toml::Value::try_from(s) {
+            Ok(toml::Value::Table(t)) => Ok(t),
+            Ok(other) => Err(usage(format!("settings: not a table: {other}"))),
+            Err(e) => Err(usage(format!("settings: {e}"))),
+        };
+        let mut merged = table(&file)?;
+        merged.extend(table(&self)?);
+        toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e| usage(format!("settings: {e}")))
     }
 }
 
@@ -175,4 +214,37 @@ pub fn list(v: &str) -> Vec<String> {
         .filter(|s| !s.is_empty())
         .map(String::from)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn given_keys_win_and_the_others_are_the_files() {
+        let flags = TrainSettings {
+            epochs: Some(5),
+            lr: Some(f64::NAN),
+            ..Default::default()
+        };
+        let file = TrainSettings {
+            epochs: Some(30),
+            batch_size: Some(16),
+            gravity: Some(magcore::gravity::GravityConfig::default()),
+            layers: Some(vec![magnet_model::ConvLayer {
+                filters: 4,
+                kernel: 3,
+                dilation: 2,
+            }]),
+            ..Default::default()
+        };
+        let both = flags.over(file.clone()).unwrap();
+        assert_eq!((both.epochs, both.batch_size), (Some(5), Some(16)));
+        assert!(
+            both.lr.unwrap().is_nan(),
+            "a NaN given stays given (and is then refused)"
+        );
+        assert_eq!((&both.gravity, &both.layers), (&file.gravity, &file.layers));
+        assert_eq!(TrainSettings::default().over(file.clone()).unwrap(), file);
+    }
 }

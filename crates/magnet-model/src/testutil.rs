@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::magnet::ConvLayer;
 use crate::network::{Arch, Network};
-use crate::train::TrainConfig;
+use crate::train::{Schedule, TrainConfig, ValRotation};
 
 /// `n` values uniform in [-0.5, 0.5), from `Pcg64Mcg` seeded with `seed` (exact, portable
 /// test inputs: never flex's process-wide RNG).
@@ -60,7 +60,9 @@ pub fn tiny_config() -> TrainConfig {
         },
     ]);
     cfg.window = WindowConfig { len: 16, stride: 4 };
-    cfg.epochs = 2;
+    (cfg.epochs, cfg.min_epochs) = (2, 0);
+    cfg.schedule = Schedule::Constant;
+    cfg.val_rotation = ValRotation::None;
     cfg.batch_size = 16;
     cfg.lr = 5e-3;
     cfg.seed = 11;

@@ -47,7 +47,7 @@ use crate::evaluate;
 use crate::exit::usage;
 use crate::job::{self, TrainJob, TrainOverrides};
 use crate::rundir;
-use crate::settings::ExperimentFile;
+use crate::settings::TrainSettings;
 
 mod grid;
 mod report;
@@ -86,9 +86,9 @@ fn base_job(a: &SweepArgs) -> Result<TrainJob> {
     TrainJob::resolve(&TrainOverrides {
         source: a.source.clone(),
         config: a.config.clone(),
-        given: ExperimentFile {
+        given: TrainSettings {
             epochs: a.epochs,
-            ..ExperimentFile::default()
+            ..TrainSettings::default()
         },
     })
 }
@@ -346,7 +346,7 @@ enum Launcher {
 
 impl Launcher {
     /// `--launcher` and the cluster options (flags over the TOML file's `[slurm]` table).
-    fn parse(a: &SweepArgs, file: &ExperimentFile) -> Result<Launcher> {
+    fn parse(a: &SweepArgs, file: &TrainSettings) -> Result<Launcher> {
         match a.launcher.as_str() {
             "local" => {
                 slurm::reject_flags(&a.slurm)?;
@@ -367,7 +367,7 @@ impl Launcher {
 pub fn run(a: &SweepArgs) -> Result<()> {
     let started = Instant::now();
     let grid = Grid::parse(a)?;
-    let file = ExperimentFile::load_opt(a.config.as_deref())?;
+    let file = TrainSettings::load_opt(a.config.as_deref())?;
     let launcher = Launcher::parse(a, &file)?;
     let mut sweep = Sweep::open(base_job(a)?, &a.out)?;
     std::fs::create_dir_all(&a.out)?;

@@ -3,7 +3,6 @@ use anyhow::Result;
 
 use crate::cli::TrainArgs;
 use crate::job::{TrainJob, TrainOverrides};
-use crate::settings::ExperimentFile;
 use crate::training;
 
 /// Runs `magcli train`.
@@ -27,23 +26,6 @@ fn overrides(a: &TrainArgs) -> TrainOverrides {
     TrainOverrides {
         source: a.source.clone(),
         config: a.config.clone(),
-        given: ExperimentFile {
-            features: a.features.clone(),
-            model: a.model.clone(),
-            epochs: a.epochs,
-            patience: a.patience,
-            min_epochs: a.min_epochs,
-            schedule: a.schedule.clone(),
-            val_rotation: a.val_rotation.clone(),
-            train_rotation: a.train_rotation.clone(),
-            redraw_rotation: a.redraw_rotation.then_some(true),
-            augment: a.augment.clone(),
-            seed: a.seed,
-            batch_size: a.batch_size,
-            lr: a.lr,
-            stride: a.stride,
-            decimate: a.decimate,
-            ..ExperimentFile::default()
-        },
+        given: a.settings.clone(),
     }
 }

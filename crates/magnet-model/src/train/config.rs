@@ -66,17 +66,60 @@ impl std::str::FromStr for ValRotation {
     }
 }
 
+// The defaults, in one place: [`TrainConfig::new`], the serde defaults and magcli (its flags'
+// help text and its resolved jobs) all read these.
+impl TrainConfig {
+    /// Maximum number of epochs: early stopping ends most runs sooner.
+    pub const DEFAULT_EPOCHS: usize = 60;
+    /// Windows per batch.
+    pub const DEFAULT_BATCH_SIZE: usize = 64;
+    /// Base learning rate (Adam).
+    pub const DEFAULT_LR: f64 = 1e-3;
+    /// Early-stopping patience: epochs without a new best validation error.
+    pub const DEFAULT_PATIENCE: usize = 10;
+    /// Epochs always trained before early stopping may end a run.
+    pub const DEFAULT_MIN_EPOCHS: usize = 15;
+    /// Learning-rate schedule: halve the rate after 4 epochs without a new best, down to
+    /// 1e-5 (with patience 10, a run stops after two reductions gave nothing).
+    pub const DEFAULT_SCHEDULE: Schedule = Schedule::Plateau {
+        factor: 0.5,
+        patience: 4,
+        min_lr: 1e-5,
+    };
+    /// Window length W (the paper's 200 samples, 4 s at 50 Hz) and stride of the training
+    /// windows (20 samples, 0.4 s: windows 10 samples apart add little but time on a 2-core
+    /// CPU).
+    pub const DEFAULT_WINDOW: WindowConfig = WindowConfig {
+        len: 200,
+        stride: 20,
+    };
+    /// Validation under the training rotation.
+    pub const DEFAULT_VAL_ROTATION: ValRotation = ValRotation::Train;
+}
+
 fn default_epochs() -> usize {
-    100
+    TrainConfig::DEFAULT_EPOCHS
 }
 fn default_batch() -> usize {
-    64
+    TrainConfig::DEFAULT_BATCH_SIZE
 }
 fn default_lr() -> f64 {
-    1e-3
+    TrainConfig::DEFAULT_LR
 }
 fn default_patience() -> usize {
-    10
+    TrainConfig::DEFAULT_PATIENCE
+}
+fn default_min_epochs() -> usize {
+    TrainConfig::DEFAULT_MIN_EPOCHS
+}
+fn default_schedule() -> Schedule {
+    TrainConfig::DEFAULT_SCHEDULE
+}
+fn default_window() -> WindowConfig {
+    TrainConfig::DEFAULT_WINDOW
+}
+fn default_val_rotation() -> ValRotation {
+    TrainConfig::DEFAULT_VAL_ROTATION
 }
 fn default_rotation() -> RotationSpec {
     RotationSpec::None
@@ -124,23 +167,23 @@ pub struct TrainConfig {
     #[serde(default = "default_patience")]
     pub patience: usize,
     /// Epochs always trained before early stopping may end the run (0 = no minimum).
-    #[serde(default)]
+    #[serde(default = "default_min_epochs")]
     pub min_epochs: usize,
     /// Learning-rate schedule.
-    #[serde(default)]
+    #[serde(default = "default_schedule")]
     pub schedule: Schedule,
     /// Seed of initialization, shuffling, subsampling and training rotations.
     #[serde(default)]
     pub seed: u64,
     /// Window length and stride.
-    #[serde(default)]
+    #[serde(default = "default_window")]
     pub window: WindowConfig,
     /// Rotation applied to the training traces (and to the validation traces when
     /// `val_rotation` is `train`).
     #[serde(default = "default_rotation")]
     pub train_rotation: RotationSpec,
     /// Rotation regime of the validation traces: unrotated, or the training one.
-    #[serde(default)]
+    #[serde(default = "default_val_rotation")]
     pub val_rotation: ValRotation,
     /// false: the rotation is drawn once (the paper's protocol); true: redrawn every epoch.
     #[serde(default)]
@@ -164,7 +207,19 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// Defaults for `arch`.
+    /// The defaults for `arch`: the paper's protocol as `magcli train` runs it (4 s windows
+    /// at a 0.4 s stride, at most [`Self::DEFAULT_EPOCHS`] epochs with early stopping after
+    /// [`Self::DEFAULT_MIN_EPOCHS`], reduce-on-plateau, no rotation, no augmentation). A run
+    /// of fewer epochs than the minimum sets `min_epochs` too ([`TrainConfig::check`] says so).
+    ///
+    /// ```
+    /// use magnet_model::{Arch, train::TrainConfig};
+    /// let cfg = TrainConfig::new(Arch::S);
+    /// assert_eq!((cfg.epochs, cfg.window.len, cfg.window.stride), (60, 200, 20));
+    /// assert_eq!(cfg.schedule.to_string(), "plateau:0.5:4:0.00001");
+    /// let short = TrainConfig { epochs: 2, min_epochs: 0, ..TrainConfig::new(Arch::S) };
+    /// assert!(short.check().is_ok());
+    /// ```
     pub fn new(arch: Arch) -> Self {
         TrainConfig {
             arch,
@@ -175,12 +230,12 @@ impl TrainConfig {
             weight_decay: 0.0,
             loss: Loss::Mae,
             patience: default_patience(),
-            min_epochs: 0,
-            schedule: Schedule::Constant,
+            min_epochs: default_min_epochs(),
+            schedule: default_schedule(),
             seed: 0,
-            window: WindowConfig::default(),
+            window: default_window(),
             train_rotation: RotationSpec::None,
-            val_rotation: ValRotation::None,
+            val_rotation: default_val_rotation(),
             rotation_redraw: false,
             augment: Augment::default(),
             max_train_windows: None,

@@ -67,7 +67,7 @@ pub use schedule::{LrState, Schedule};
 /// let mut cfg = TrainConfig::new(Arch::S);
 /// cfg.layers = Some(vec![ConvLayer { filters: 4, kernel: 3, dilation: 1 }]);
 /// cfg.window = WindowConfig { len: 16, stride: 8 };
-/// cfg.epochs = 2;
+/// (cfg.epochs, cfg.min_epochs) = (2, 0);
 ///
 /// let dir = tempfile::tempdir().unwrap();
 /// let mut epochs = 0;
@@ -374,7 +374,7 @@ mod tests {
             serde_json::from_str(r#"{"arch": "xl", "schedule": {"kind": "cosine", "min_lr": 1e-5}, "train_rotation": "random:5:1"}"#)
                 .unwrap();
         assert_eq!(c.schedule, Schedule::Cosine { min_lr: 1e-5 });
-        assert_eq!(c.epochs, 100);
+        assert_eq!(c.epochs, TrainConfig::DEFAULT_EPOCHS);
         for (edit, key) in [
             (
                 &(|c: &mut TrainConfig| c.batch_size = 0) as &dyn Fn(&mut TrainConfig),
