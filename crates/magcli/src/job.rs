@@ -157,6 +157,7 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
         },
         rotation_redraw: f.redraw_rotation.unwrap_or(d.rotation_redraw),
         max_train_windows: f.max_train_windows.or(d.max_train_windows),
+        max_val_windows: f.max_val_windows.or(d.max_val_windows),
         ..d
     };
     t.min_epochs = f.min_epochs.unwrap_or(d.min_epochs.min(t.epochs));
@@ -215,4 +216,37 @@ pub fn prepare(pipeline: &Pipeline, loaded: &Loaded) -> Result<Vec<Prepared>> {
         .collect::<magcore::Result<Vec<_>>>()?;
     pb.finish_and_clear();
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_given_setting_reaches_the_job_and_the_rest_are_the_librarys() {
+        let given = TrainSettings {
+            epochs: Some(5),
+            max_val_windows: Some(7),
+            redraw_rotation: Some(true),
+            ..Default::default()
+        };
+        let t = resolve_train(&given).unwrap();
+        let d = TrainConfig::new(Arch::S);
+        assert_eq!(
+            (t.epochs, t.max_val_windows, t.rotation_redraw),
+            (5, Some(7), true)
+        );
+        // The bent default: at most the epochs given.
+        assert_eq!(t.min_epochs, 5);
+        assert_eq!(
+            TrainConfig {
+                epochs: d.epochs,
+                min_epochs: d.min_epochs,
+                max_val_windows: None,
+                rotation_redraw: false,
+                ..t
+            },
+            d
+        );
+    }
 }

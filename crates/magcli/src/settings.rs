@@ -130,6 +130,10 @@ pub struct TrainSettings {
     /// Cap on training windows per epoch (for quick runs).
     #[arg(skip)]
     pub max_train_windows: Option<usize>,
+    /// Validate on a fixed random subset of at most N windows (cheaper validation; the
+    /// subset is drawn once from the run seed) [default: every validation window].
+    #[arg(long, value_name = "N")]
+    pub max_val_windows: Option<usize>,
     /// Cluster options of `magcli sweep --launcher slurm`.
     #[arg(skip)]
     pub slurm: Option<SlurmFile>,
