@@ -60,7 +60,7 @@ fn each_floor_reproduces_the_readme_table() {
         );
         for t in &ds.traces {
             t.validate().unwrap();
-            assert_eq!(t.meta.dataset, "ilc20");
+            assert_eq!(t.meta.dataset, magloc::magcore::DatasetKind::Ilc20);
             assert_eq!(t.rate_hz, 50.0);
             assert!(
                 t.len() >= 200,

@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use magcore::Trace;
 use magcore::io::{self, Format, ReadOptions, ReadReport};
 use magcore::split::{Split, SplitSpec};
 use magcore::synth::{self, Preset};
+use magcore::{DatasetKind, Trace};
 use sha2::{Digest, Sha256};
 
 use crate::cli::DataArgs;
@@ -24,8 +24,8 @@ pub struct Loaded {
     pub traces: Vec<Trace>,
     /// A short label for run names: the building or the data folder's name.
     pub label: String,
-    /// Dataset kind: synth, magpie, ilc20, csv.
-    pub dataset: String,
+    /// The data set of the traces (`None` when there are none).
+    pub dataset: Option<DatasetKind>,
     /// SHA-256 of the traces' cache serialization: the data fingerprint of run records.
     pub fingerprint: String,
     /// What the reader warned about or repaired.
@@ -138,7 +138,7 @@ pub fn load(src: &DataArgs) -> Result<Loaded> {
             Ok(Loaded {
                 traces,
                 label: b.to_string(),
-                dataset: "synth".into(),
+                dataset: Some(DatasetKind::Synth),
                 fingerprint,
                 report: ReadReport::default(),
                 manifest: None,
@@ -203,10 +203,9 @@ impl Loaded {
 
     /// The split named by `spec` (see [`SplitSpec`]; `auto` uses a manifest that came with
     /// the data), `ids` the trace ids.
-    pub fn split(&self, spec: &str, ids: &[String], seed: u64) -> Result<Split> {
-        let spec: SplitSpec = spec.parse()?;
+    pub fn split(&self, spec: &SplitSpec, ids: &[String], seed: u64) -> Result<Split> {
         Ok(Split::from_spec(
-            &spec,
+            spec,
             &self.traces,
             ids,
             self.manifest.as_deref(),
@@ -216,9 +215,13 @@ impl Loaded {
 
     /// `split` for reports: the rule `spec` resolved to (what `auto` chose) and the trace
     /// ids of each part ([`Split::describe`]).
-    pub fn describe_split(&self, spec: &str, split: &Split, ids: &[String]) -> Result<String> {
-        let spec: SplitSpec = spec.parse()?;
-        let rule = Split::rule(&spec, &self.traces, self.manifest.as_deref());
+    pub fn describe_split(
+        &self,
+        spec: &SplitSpec,
+        split: &Split,
+        ids: &[String],
+    ) -> Result<String> {
+        let rule = Split::rule(spec, &self.traces, self.manifest.as_deref());
         Ok(split.describe(&rule, ids))
     }
 }
@@ -238,10 +241,7 @@ fn finish(
     manifest: Option<PathBuf>,
 ) -> Result<Loaded> {
     let fingerprint = fingerprint(&traces)?;
-    let dataset = traces
-        .first()
-        .map(|t| t.meta.dataset.clone())
-        .unwrap_or_default();
+    let dataset = traces.first().map(|t| t.meta.dataset);
     Ok(Loaded {
         traces,
         label,

@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
+use magcore::io::Format;
 use magcore::pipeline::{Pipeline, Prepared};
 use magcore::rotation::{RotationMode, RotationSpec};
+use magcore::split::SplitSpec;
 use magcore::window::WindowConfig;
 use magnet_model::Arch;
 use magnet_model::train::{Schedule, TrainConfig};
@@ -43,11 +45,11 @@ pub struct TrainJob {
     /// Data path.
     pub data: Option<PathBuf>,
     /// Data format.
-    pub format: String,
+    pub format: Format,
     /// Cache folder of generated data.
     pub data_dir: Option<PathBuf>,
-    /// Split spec: auto, fraction:TRAIN:VAL, or a manifest path.
-    pub split: String,
+    /// Split rule: auto, fraction:TRAIN:VAL, by-path:TRAIN:VAL, or a manifest path.
+    pub split: SplitSpec,
     /// Stride of test windows.
     pub test_stride: usize,
     /// Feature pipeline.
@@ -78,10 +80,12 @@ impl TrainJob {
             }
             _ => {}
         }
-        let format = if a.source.format != "auto" {
-            a.source.format.clone()
-        } else {
-            f.format.clone().unwrap_or_else(|| "auto".into())
+        let format = match data::format(&a.source.format)? {
+            Format::Auto => match &f.format {
+                Some(s) => data::format(s)?,
+                None => Format::Auto,
+            },
+            given => given,
         };
         let features: FeatureSet = parse("--features", f.features.as_deref().unwrap_or("inv"))?;
         let train = resolve_train(&f)?;
@@ -91,7 +95,7 @@ impl TrainJob {
             data,
             format,
             data_dir: a.source.data_dir.clone(),
-            split: f.split.clone().unwrap_or_else(|| "auto".into()),
+            split: f.split.as_deref().unwrap_or("auto").parse::<SplitSpec>()?,
             test_stride: f.test_stride.unwrap_or(DEFAULT_TEST_STRIDE),
             pipeline,
             train,
@@ -116,7 +120,7 @@ impl TrainJob {
         DataArgs {
             building: self.building.clone(),
             data: self.data.clone(),
-            format: self.format.clone(),
+            format: self.format.to_string(),
             data_dir: self.data_dir.clone(),
             magpie_dir: None,
         }

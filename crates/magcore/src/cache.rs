@@ -290,7 +290,7 @@ mod tests {
         let n = 5;
         Trace {
             meta: TraceMeta {
-                dataset: "t".into(),
+                dataset: crate::trace::DatasetKind::Synth,
                 trial: "1".into(),
                 ..Default::default()
             },

@@ -78,5 +78,5 @@ pub mod window;
 
 pub use error::{Error, Result};
 pub use features::{FeatureMatrix, FeatureSet};
-pub use trace::{Trace, TraceMeta};
+pub use trace::{DatasetKind, Trace, TraceMeta};
 pub use window::{SequenceSet, WindowConfig, WindowRef};

@@ -7,11 +7,41 @@ use crate::error::{Error, Result};
 /// Default uniform sample rate of traces, in Hz (the paper works at 50 Hz).
 pub const DEFAULT_RATE_HZ: f64 = 50.0;
 
+/// The data set a trace comes from, which decides its split rule (MagPIE's own for
+/// `magpie`). Stored (in caches, run records) by the names below.
+///
+/// ```
+/// use magcore::trace::DatasetKind;
+/// assert_eq!("ilc20".parse::<DatasetKind>().unwrap(), DatasetKind::Ilc20);
+/// assert_eq!(serde_json::to_string(&DatasetKind::Synth).unwrap(), r#""synth""#);
+/// assert!("ilc".parse::<DatasetKind>().unwrap_err().to_string().contains("magpie, ilc20, csv, synth"));
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DatasetKind {
+    /// A MagPIE folder (io::magpie).
+    Magpie,
+    /// Indoor Location Competition 2.0 floors (io::ilc).
+    Ilc20,
+    /// A CSV recording (io::csv).
+    #[default]
+    Csv,
+    /// The simulator (synth).
+    Synth,
+}
+
+crate::named_enum!(DatasetKind, key = "dataset", error = Error, {
+    Magpie => "magpie",
+    Ilc20 => "ilc20",
+    Csv => "csv",
+    Synth => "synth",
+});
+
 /// Where a trace comes from.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TraceMeta {
-    /// Data set name: `magpie`, `ilc20`, `csv`, `synth`.
-    pub dataset: String,
+    /// The data set.
+    pub dataset: DatasetKind,
     /// Building or site (`csl`, `talbot`, `loomis`, an ILC site id, `sim-csl`, ...).
     pub building: String,
     /// Floor name when known (ILC `B1`, `F6`).

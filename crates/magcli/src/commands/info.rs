@@ -15,7 +15,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     if a.json {
         let mut v = serde_json::to_value(&s)?;
         if let Some(o) = v.as_object_mut() {
-            o.insert("dataset".into(), loaded.dataset.clone().into());
+            o.insert("dataset".into(), serde_json::to_value(loaded.dataset)?);
             o.insert("fingerprint".into(), loaded.fingerprint.clone().into());
             o.insert(
                 "warnings".into(),
@@ -33,7 +33,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     println!(
         "{} ({}), fingerprint {}",
         loaded.label,
-        loaded.dataset,
+        loaded.dataset.map_or("no traces", |d| d.name()),
         &loaded.fingerprint[..12]
     );
     print!("{}", s.to_table());

@@ -117,7 +117,7 @@ fn pf_split(a: &PfArgs, loaded: &data::Loaded, ids: &[String]) -> Result<Split> 
         (None, Some(m)) => m.join("split.json").display().to_string(),
         (None, None) => "fraction:0.7:0.0".to_string(),
     };
-    let split = loaded.split(&spec, ids, a.seed)?;
+    let split = loaded.split(&spec.parse()?, ids, a.seed)?;
     split.check(ids.len())?;
     if split.train.is_empty() || split.test.is_empty() {
         return Err(usage(format!(

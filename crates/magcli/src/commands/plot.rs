@@ -109,11 +109,11 @@ pub fn run(a: &PlotArgs) -> Result<()> {
                 .as_ref()
                 .ok_or_else(|| usage("plot sweep needs --input DIR/sweep.csv"))?;
             let rows = magcore::sweep::read_rows(input)?;
-            let mut keys: Vec<(&str, &str, &str)> = rows
+            let mut keys: Vec<_> = rows
                 .iter()
-                .map(|r| (r.scenario.as_str(), r.features.as_str(), r.model.as_str()))
+                .map(|r| (r.scenario, r.features, r.model.as_str()))
                 .collect();
-            keys.sort();
+            keys.sort_by_key(|&(s, f, m)| (s, f.name(), m));
             keys.dedup();
             // Seed mean per curve, the seed range as a band.
             let series: Vec<Series> = keys

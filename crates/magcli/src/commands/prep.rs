@@ -33,7 +33,7 @@ pub fn run(a: &PrepArgs) -> Result<()> {
         }
     }
     let ids = loaded.ids();
-    let split = loaded.split(&a.split, &ids, a.seed)?;
+    let split = loaded.split(&a.split.parse()?, &ids, a.seed)?;
     split.check(ids.len())?;
     std::fs::create_dir_all(&a.out)?;
     magcore::cache::write_traces(&a.out.join("traces.trc"), &loaded.traces)?;

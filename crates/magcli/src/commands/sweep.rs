@@ -280,8 +280,8 @@ impl Sweep<'_> {
                 Some(self.invariance_diff(loc, &t.network, &ev, 1000 + seed)?);
         }
         let row = |model: &str, stats: &magcore::metrics::ErrorStats, ci: Option<Interval>| Row {
-            scenario: t.scenario.clone(),
-            features: f.name().into(),
+            scenario: t.scenario,
+            features: f,
             model: model.into(),
             sigma: t.sigma,
             seed,
@@ -417,12 +417,13 @@ pub fn run_unit(a: &SweepUnitArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use magcore::sweep::Scenario;
 
     #[test]
     fn the_plan_skips_measured_rows_and_gives_baselines_to_the_first_network() {
         let grid = Grid {
             sigmas: vec![0.0, 10.0],
-            scenarios: vec!["test".into(), "fix".into(), "axes".into()],
+            scenarios: vec![Scenario::Test, Scenario::Fix, Scenario::Axes],
             models: vec![Arch::S, Arch::Xl],
             features: vec![FeatureSet::Raw],
             seeds: 1,
@@ -436,14 +437,14 @@ mod tests {
         // raw under `fix` at 10° needs a network trained with that rotation.
         let fix10 = all
             .iter()
-            .find(|t| t.scenario == "fix" && t.sigma == 10.0)
+            .find(|t| t.scenario == Scenario::Fix && t.sigma == 10.0)
             .unwrap();
         assert_eq!(fix10.network.train_rotation, fix10.test_rotation);
         let done: Vec<Row> = ["s", "knn", "guess"]
             .iter()
             .map(|m| Row {
-                scenario: "test".into(),
-                features: "raw".into(),
+                scenario: Scenario::Test,
+                features: FeatureSet::Raw,
                 model: (*m).into(),
                 sigma: 0.0,
                 seed: 0,

@@ -45,7 +45,7 @@ use super::assemble::{self, Stream, Streams};
 use super::{DataSet, ReadOptions, ReadReport, has_ext, read_bytes, walk_files};
 use crate::error::{Error, Result};
 use crate::resample::segments;
-use crate::trace::{Trace, TraceMeta};
+use crate::trace::{DatasetKind, Trace, TraceMeta};
 
 /// Units of the CSV format.
 pub const UNITS: &str = "time=s accel=m/s2 gyro=rad/s mag=uT pos=m";
@@ -288,7 +288,7 @@ impl Rows {
     ) -> Result<Vec<Trace>> {
         let name = |p: Option<&std::ffi::OsStr>| p.map(|s| s.to_string_lossy().into_owned());
         let meta = TraceMeta {
-            dataset: "csv".into(),
+            dataset: DatasetKind::Csv,
             building: name(path.parent().and_then(|p| p.file_name()))
                 .unwrap_or_else(|| "unknown".into()),
             trial: name(path.file_stem()).unwrap_or_default(),
@@ -381,7 +381,7 @@ mod tests {
         .unwrap();
         let t = &ds.traces[0];
         assert_eq!(t.len(), 3);
-        assert_eq!(t.meta.dataset, "csv");
+        assert_eq!(t.meta.dataset, DatasetKind::Csv);
         assert_eq!(t.meta.trial, "walk1");
         assert_eq!(t.meta.building, "site");
         assert_relative_eq!(t.mag_ut[1].x, 21.6, epsilon = 1e-9);

@@ -35,9 +35,10 @@ pub mod summary;
 pub use magpie::MagpieOptions;
 pub use summary::{GroupSummary, Summary, summarize};
 
-/// Input format of [`read`].
+/// Input format of [`read`]. Serialized by its name; read back from any of its names (as
+/// the command line takes them: `ilc20` too, any case).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase", try_from = "String")]
 pub enum Format {
     /// Detect from the path: MagPIE folder, ILC trace, or `.csv`.
     #[default]
@@ -56,6 +57,14 @@ crate::named_enum!(Format, key = "format", error = Error, ignore_case = true, {
     Ilc => "ilc" | "ilc20",
     Csv => "csv",
 });
+
+impl TryFrom<String> for Format {
+    type Error = Error;
+
+    fn try_from(s: String) -> Result<Format> {
+        s.parse()
+    }
+}
 
 /// Options of [`read`] (serde: all keys optional, unknown keys rejected).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

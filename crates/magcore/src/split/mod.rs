@@ -32,7 +32,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::trace::Trace;
+use crate::trace::{DatasetKind, Trace};
 
 mod fraction;
 mod magpie;
@@ -79,7 +79,12 @@ impl<'a> Rule<'a> {
                 {
                     Rule::ByPath(train, val)
                 }
-                None if traces.first().is_some_and(|t| t.meta.dataset == "magpie") => Rule::Magpie,
+                None if traces
+                    .first()
+                    .is_some_and(|t| t.meta.dataset == DatasetKind::Magpie) =>
+                {
+                    Rule::Magpie
+                }
                 None => Rule::Fraction(train, val),
             },
         }
@@ -397,7 +402,7 @@ mod tests {
         (0..n)
             .map(|i| Trace {
                 meta: crate::trace::TraceMeta {
-                    dataset: dataset.into(),
+                    dataset: dataset.parse().unwrap(),
                     trial: i.to_string(),
                     live_loads: Some(false),
                     ..Default::default()
@@ -522,7 +527,7 @@ mod tests {
         let mut on_disk = tr.clone();
         on_disk
             .iter_mut()
-            .for_each(|t| t.meta.dataset = "magpie".into());
+            .for_each(|t| t.meta.dataset = DatasetKind::Magpie);
         let back = Split::from_spec(&SplitSpec::Auto, &on_disk, &ids, None, 5).unwrap();
         assert_eq!(back, auto);
         let spec: SplitSpec = "by-path:0.6:0.2".parse().unwrap();

@@ -76,6 +76,20 @@ impl FromStr for SplitSpec {
     }
 }
 
+/// Serialized as its text (`auto`, `fraction:0.7:0.15`, ...), as run records keep it.
+impl serde::Serialize for SplitSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for SplitSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 impl fmt::Display for SplitSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -84,5 +98,27 @@ impl fmt::Display for SplitSpec {
             SplitSpec::ByPath { train, val } => write!(f, "by-path:{train}:{val}"),
             SplitSpec::Manifest(p) => write!(f, "{}", p.display()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_spec_serializes_as_its_text_and_reads_back() {
+        for text in [
+            "auto",
+            "fraction:0.6:0.2",
+            "by-path:0.7:0.15",
+            "splits/manifest.json",
+        ] {
+            let spec: SplitSpec = text.parse().unwrap();
+            let json = serde_json::to_string(&spec).unwrap();
+            assert_eq!(json, format!("\"{text}\""));
+            assert_eq!(serde_json::from_str::<SplitSpec>(&json).unwrap(), spec);
+        }
+        let e = serde_json::from_str::<SplitSpec>("\"fraction:0.7\"").unwrap_err();
+        assert!(e.to_string().contains("fraction:TRAIN:VAL"), "{e}");
     }
 }

@@ -36,7 +36,7 @@ use nalgebra::Vector3;
 use rand::RngExt;
 
 use crate::error::{Error, Result};
-use crate::trace::{Trace, TraceMeta};
+use crate::trace::{DatasetKind, Trace, TraceMeta};
 use survey::{Device, Survey};
 
 mod attitude;
@@ -352,7 +352,7 @@ fn record(world: &World, walker: &Walker, truth: &WalkTruth, rng: &mut SimRng) -
         _ => false,
     };
     let meta = TraceMeta {
-        dataset: "synth".to_string(),
+        dataset: DatasetKind::Synth,
         building: cfg.name.clone(),
         trial: walker.trial.clone(),
         platform: "handheld".to_string(),

@@ -204,7 +204,7 @@ fn same_seed_gives_identical_traces_and_different_seed_does_not() {
 fn traces_carry_the_documented_metadata() {
     let data = generate(&small_cfg(), 1).unwrap();
     for (i, tr) in data.traces.iter().enumerate() {
-        assert_eq!(tr.meta.dataset, "synth");
+        assert_eq!(tr.meta.dataset, crate::trace::DatasetKind::Synth);
         assert_eq!(tr.meta.building, "sim-csl");
         assert_eq!(tr.meta.platform, "handheld");
         assert_eq!(tr.meta.trial, i.to_string());

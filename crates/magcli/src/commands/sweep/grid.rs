@@ -3,7 +3,7 @@
 use anyhow::Result;
 use magcore::features::FeatureSet;
 use magcore::rotation::{Axis, RotationSpec};
-use magcore::sweep::{BASELINES, Row};
+use magcore::sweep::{BASELINES, Row, Scenario};
 use magnet_model::Arch;
 use serde::{Deserialize, Serialize};
 
@@ -15,7 +15,7 @@ use crate::settings::{list, parse};
 /// The grid of a sweep, from the flags.
 pub(super) struct Grid {
     pub(super) sigmas: Vec<f64>,
-    pub(super) scenarios: Vec<String>,
+    pub(super) scenarios: Vec<Scenario>,
     pub(super) models: Vec<Arch>,
     pub(super) features: Vec<FeatureSet>,
     pub(super) seeds: u64,
@@ -31,14 +31,10 @@ impl Grid {
         if sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
             return Err(usage("--sigmas: angles must be numbers >= 0"));
         }
-        let scenarios = list(&a.scenarios);
-        for s in &scenarios {
-            if !["fix", "test", "test+train", "axes"].contains(&s.as_str()) {
-                return Err(usage(format!(
-                    "--scenarios: `{s}` is not one of: fix, test, test+train, axes"
-                )));
-            }
-        }
+        let scenarios: Vec<Scenario> = list(&a.scenarios)
+            .iter()
+            .map(|s| parse::<Scenario>("--scenarios", s))
+            .collect::<Result<_>>()?;
         let models: Vec<Arch> = list(&a.models)
             .iter()
             .map(|m| parse::<Arch>("--models", m))
@@ -60,7 +56,7 @@ impl Grid {
     }
 
     pub(super) fn has_axes(&self) -> bool {
-        self.scenarios.iter().any(|s| s == "axes")
+        self.scenarios.contains(&Scenario::Axes)
     }
 
     /// The unrotated networks of the `axes` scenario (experiment 1).
@@ -86,7 +82,7 @@ impl Grid {
 /// beside the first network, the baseline rows.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub(super) struct Measurement {
-    pub(super) scenario: String,
+    pub(super) scenario: Scenario,
     pub(super) features: FeatureSet,
     pub(super) sigma: f64,
     pub(super) network: Network,
@@ -96,9 +92,9 @@ pub(super) struct Measurement {
 }
 
 /// The rotation a scenario applies to the test data at σ.
-pub(super) fn test_rotation(scenario: &str, sigma: f64) -> RotationSpec {
+pub(super) fn test_rotation(scenario: Scenario, sigma: f64) -> RotationSpec {
     match scenario {
-        "fix" => RotationSpec::Fixed {
+        Scenario::Fix => RotationSpec::Fixed {
             axis: Axis::All,
             deg: sigma,
         },
@@ -116,7 +112,7 @@ pub(super) fn plan(grid: &Grid, rows: &[Row]) -> Vec<Measurement> {
     for seed in 0..grid.seeds {
         for (k, &arch) in grid.models.iter().enumerate() {
             for &f in &grid.features {
-                for scen in grid.scenarios.iter().filter(|s| *s != "axes") {
+                for &scen in grid.scenarios.iter().filter(|s| **s != Scenario::Axes) {
                     for &sigma in &grid.sigmas {
                         let key = |m: &str| format!("{scen},{},{m},{sigma},{seed}", f.name());
                         let model_row = !has(&key(arch.name()));
@@ -126,13 +122,13 @@ pub(super) fn plan(grid: &Grid, rows: &[Row]) -> Vec<Measurement> {
                         }
                         let test_rotation = test_rotation(scen, sigma);
                         // The invariant input needs one model; raw needs one per trained rotation.
-                        let train_rotation = match (f, scen.as_str()) {
-                            (FeatureSet::Inv, _) | (_, "test") => RotationSpec::None,
+                        let train_rotation = match (f, scen) {
+                            (FeatureSet::Inv, _) | (_, Scenario::Test) => RotationSpec::None,
                             _ if sigma == 0.0 => RotationSpec::None,
                             _ => test_rotation,
                         };
                         todo.push(Measurement {
-                            scenario: scen.clone(),
+                            scenario: scen,
                             features: f,
                             sigma,
                             network: Network {

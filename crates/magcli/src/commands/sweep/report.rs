@@ -4,7 +4,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Result;
-use magcore::sweep::{self as results, Row};
+use magcore::FeatureSet;
+use magcore::sweep::{self as results, PaperBuilding, Row, Scenario};
 use serde_json::json;
 
 use crate::plot::{self, Series};
@@ -56,21 +57,22 @@ pub(super) fn write_results(
     };
     let seconds = started.elapsed().as_secs_f64();
     let total = previous["total_sweep_seconds"].as_f64().unwrap_or(0.0) + seconds;
-    let thresholds = results::thresholds(rows);
+    let paper = PaperBuilding::of(label);
+    let thresholds = results::thresholds(rows, paper);
     rundir::write_json(
         &out.join("threshold.json"),
         &json!({"thresholds": thresholds, "inv_rotation_max_feature_diff": max_diff,
                 "sweep_seconds": seconds, "total_sweep_seconds": total}),
     )?;
-    let mut present: Vec<String> = rows.iter().map(|r| r.scenario.clone()).collect();
+    let mut present: Vec<Scenario> = rows.iter().map(|r| r.scenario).collect();
     present.sort();
     present.dedup();
-    for scen in &present {
+    for scen in present {
         plot_scenario(rows, scen, label, out)?;
     }
     magcore::durable::write_atomic(
         &out.join("summary.md"),
-        results::summary_markdown(rows).as_bytes(),
+        results::summary_markdown(rows, paper).as_bytes(),
     )?;
     println!(
         "{} rows -> {} ({seconds:.0} s, {total:.0} s over all runs into this folder); inv features under rotation differ by at most {}",
@@ -94,22 +96,22 @@ pub(super) fn axes_row_redone(line: &str, fresh: &[String]) -> bool {
     id(line).is_some_and(|i| fresh.iter().any(|l| id(l).as_ref() == Some(&i)))
 }
 
-pub(super) fn plot_scenario(rows: &[Row], scen: &str, label: &str, out: &Path) -> Result<()> {
+/// The figure of one scenario: one curve per (network, input) with its seed band.
+pub(super) fn plot_scenario(rows: &[Row], scen: Scenario, label: &str, out: &Path) -> Result<()> {
     let mut series = Vec::new();
-    let mut keys: Vec<(String, String)> = rows
-        .iter()
-        .filter(|r| r.scenario == scen)
-        .map(|r| (r.features.clone(), r.model.clone()))
-        .collect();
-    keys.sort();
-    keys.dedup();
+    let mut keys: Vec<(FeatureSet, String)> = Vec::new();
+    for r in rows.iter().filter(|r| r.scenario == scen) {
+        if !keys.contains(&(r.features, r.model.clone())) {
+            keys.push((r.features, r.model.clone()));
+        }
+    }
     // One colour per network, 3D solid and 2D dashed, networks in a fixed order.
     const ORDER: [&str; 5] = ["s", "xl", "cnn", "knn", "guess"];
     let rank = |m: &str| ORDER.iter().position(|o| *o == m).unwrap_or(ORDER.len());
-    keys.sort_by_key(|(f, m)| (rank(m), f != "raw"));
+    keys.sort_by_key(|(f, m)| (rank(m), m.clone(), *f != FeatureSet::Raw));
     for (f, m) in keys {
         let net = match m.as_str() {
-            "guess" if f == "raw" => continue,
+            "guess" if f == FeatureSet::Raw => continue,
             "guess" => "mean-position guess".to_string(),
             "knn" => "k-NN".to_string(),
             "cnn" => "CNN".to_string(),
@@ -117,22 +119,22 @@ pub(super) fn plot_scenario(rows: &[Row], scen: &str, label: &str, out: &Path) -
         };
         let label = match m.as_str() {
             "guess" => net,
-            _ if f == "raw" => format!("{net} 3D raw"),
+            _ if f == FeatureSet::Raw => format!("{net} 3D raw"),
             _ => format!("{net} 2D inv"),
         };
         series.push(Series {
             label,
-            points: results::curve(rows, scen, &f, &m),
+            points: results::curve(rows, scen, f, &m),
             color: Some([0, 3, 2, 4, 7, 5][rank(&m)]),
-            dashed: f != "raw" && m != "guess",
+            dashed: f != FeatureSet::Raw && m != "guess",
             // The seed range (min-max over seeds) around the seed mean.
-            band: results::curve_band(rows, scen, &f, &m),
+            band: results::curve_band(rows, scen, f, &m),
         });
     }
     if series.is_empty() {
         return Ok(());
     }
-    let name = scen.replace('+', "_");
+    let name = scen.name().replace('+', "_");
     let title = format!("{label}, rotation scenario `{scen}`: test error vs σ (band: seed range)");
     for ext in ["png", "svg"] {
         let p: PathBuf = out.join(format!("sweep_{name}.{ext}"));

@@ -296,8 +296,12 @@ pub(super) fn merge(
             merged.invariance_max_diff = merged.invariance_max_diff.max(d);
         }
         for line in &m.rows {
-            let r = Row::parse(line)
-                .ok_or_else(|| anyhow!("unit {}: bad row {line:?} in its result", u.name))?;
+            let r = Row::parse(line).map_err(|e| {
+                anyhow!(
+                    "unit {}: bad row {line:?} in its result (expected {e})",
+                    u.name
+                )
+            })?;
             if !rows.iter().any(|x| x.key() == r.key()) {
                 rows.push(r);
             }
@@ -388,6 +392,7 @@ pub(super) fn run_task(plan_path: &Path, index: usize) -> Result<()> {
 mod tests {
     use super::super::{Grid, plan};
     use super::*;
+    use magcore::sweep::Scenario;
 
     /// The distinct networks (= units) of a grid: those of its measurements and of `axes`.
     fn networks(grid: &Grid) -> Vec<Network> {
@@ -406,9 +411,12 @@ mod tests {
     fn the_paper_grid_makes_168_units_per_building() {
         let grid = Grid {
             sigmas: vec![0., 1., 2., 3., 4., 5., 6., 7., 8., 9., 10., 12., 15., 20.],
-            scenarios: ["fix", "test", "test+train", "axes"]
-                .map(String::from)
-                .to_vec(),
+            scenarios: vec![
+                Scenario::Fix,
+                Scenario::Test,
+                Scenario::TestTrain,
+                Scenario::Axes,
+            ],
             models: vec![Arch::S, Arch::Xl],
             features: vec![FeatureSet::Inv, FeatureSet::Raw],
             seeds: 3,
@@ -422,8 +430,8 @@ mod tests {
     #[test]
     fn exact_rows_parse_back_to_the_same_numbers() {
         let r = Row {
-            scenario: "fix".into(),
-            features: "raw".into(),
+            scenario: Scenario::Fix,
+            features: FeatureSet::Raw,
             model: "s".into(),
             sigma: 12.5,
             seed: 2,
@@ -435,7 +443,7 @@ mod tests {
             mae_hi_m: None,
             epochs: Some(23),
         };
-        assert_eq!(Row::parse(&r.to_exact_csv()), Some(r));
+        assert_eq!(Row::parse(&r.to_exact_csv()), Ok(r));
     }
 
     #[test]
@@ -447,7 +455,7 @@ mod tests {
             seed: 0,
         };
         let t = Measurement {
-            scenario: "test".into(),
+            scenario: Scenario::Test,
             features: FeatureSet::Raw,
             sigma: 0.0,
             network: n,

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::io::assemble::{self, Stream, Streams};
 use crate::io::{ReadOptions, ReadReport, TrialReport, count_gaps, median_rates_hz};
 use crate::resample::{Segment, segments};
-use crate::trace::{Trace, TraceMeta};
+use crate::trace::{DatasetKind, Trace, TraceMeta};
 
 /// Raw magnetometer rate: `(rows - 1) / (last - first timestamp)` over all rows, in Hz.
 pub fn raw_mag_rate_hz(raw: &RawTrace) -> Option<f64> {
@@ -110,7 +110,7 @@ pub(super) fn trace_meta(
         _ => None,
     };
     TraceMeta {
-        dataset: "ilc20".into(),
+        dataset: DatasetKind::Ilc20,
         building: site
             .or_else(|| h.site_id.clone())
             .unwrap_or_else(|| "unknown".into()),

@@ -260,7 +260,7 @@ mod tests {
         let ds = parse(&fixture()).unwrap();
         assert_eq!(ds.traces.len(), 1);
         let t = &ds.traces[0];
-        assert_eq!(t.meta.dataset, "ilc20");
+        assert_eq!(t.meta.dataset, crate::trace::DatasetKind::Ilc20);
         assert_eq!(t.meta.building, "siteA");
         assert_eq!(t.meta.floor.as_deref(), Some("F2"));
         assert_eq!(t.meta.trial, "abc");

@@ -99,7 +99,7 @@ fn check_reference(ds: &DataSet) {
     assert_relative_eq!(tr.pos_m[10][0], 12.5 + 0.201, epsilon = 1e-6);
     assert_relative_eq!(tr.pos_m[10][1], -4.2, epsilon = 1e-9);
     assert!(tr.world_from_device.is_none());
-    assert_eq!(tr.meta.dataset, "magpie");
+    assert_eq!(tr.meta.dataset, crate::trace::DatasetKind::Magpie);
     assert_eq!(tr.meta.building, "loomis");
     assert_eq!(tr.meta.platform, "handheld");
     assert_eq!(tr.meta.live_loads, Some(true));

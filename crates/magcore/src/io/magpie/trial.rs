@@ -10,7 +10,7 @@ use crate::error::Result;
 use crate::io::assemble::{self, Stream, Streams};
 use crate::io::{ReadOptions, ReadReport, TrialReport, count_gaps, median_rates_hz};
 use crate::resample::segments;
-use crate::trace::{Trace, TraceMeta};
+use crate::trace::{DatasetKind, Trace, TraceMeta};
 
 /// Builds the resampled traces of one trial from its four parsed streams (accel, gyro, mag,
 /// gt): detects units, runs the sanity checks, records the trial's [`TrialReport`] and
@@ -53,7 +53,7 @@ pub(super) fn build_trial(
         .trials
         .push(times.trial_report(files, info, &pos, opts, clocks.len()));
     let meta = TraceMeta {
-        dataset: "magpie".into(),
+        dataset: DatasetKind::Magpie,
         building: info.building.clone(),
         trial: info.trial.clone().unwrap_or_else(|| files.n.to_string()),
         platform: info.platform.clone(),
