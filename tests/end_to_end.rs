@@ -104,6 +104,14 @@ fn simulated_walks_train_save_load_and_locate() {
         assert!((a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6);
     }
 
+    // A recording without ground truth (a phone in production) locates to the same positions.
+    let live = magloc::magcore::Trace {
+        pos_m: None,
+        ..trace.clone()
+    };
+    assert_eq!(loc.locate(&live, 50).unwrap(), located);
+    assert!(live.truth("scoring").is_err());
+
     // Invariant features: the model's answer does not move when the test phone is rotated.
     let rotated = loc
         .pipeline()

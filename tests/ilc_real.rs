@@ -127,7 +127,7 @@ fn each_floor_gives_the_calibration_and_coverage_of_the_results() {
         );
         assert_eq!(format!("{:.3}", cal.length_scale), scale, "{floor}");
         let (covered, samples) = split.test.iter().fold((0, 0), |(c, n), &i| {
-            let cov = f.covered(&ds.traces[i].pos_m);
+            let cov = f.covered(ds.traces[i].pos_m.as_deref().unwrap());
             (c + cov.iter().filter(|&&b| b).count(), n + cov.len())
         });
         let pct = 100.0 * covered as f64 / samples as f64;

@@ -52,6 +52,8 @@ pub fn headline(cmd: &clap::Command) -> String {
 }
 
 /// The commands.
+// Parsed once per process: the size of the largest variant (train's settings) costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// What a data set holds: traces, samples, minutes, metres walked, rate, units.

@@ -74,6 +74,13 @@ pub fn evaluate(
     seed: u64,
     stride: usize,
 ) -> Result<Evaluation> {
+    if let Some(p) = prepared.iter().find(|p| p.pos_m.is_none()) {
+        return Err(crate::exit::usage(format!(
+            "{}: the recording has no ground-truth positions (x, y), which evaluation needs \
+             (magcli predict localizes it)",
+            p.id
+        )));
+    }
     let set = loc.pipeline().sequences(prepared, rot, seed)?;
     let refs = set.windows(
         WindowConfig {

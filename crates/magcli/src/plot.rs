@@ -367,7 +367,13 @@ fn draw_building<'a, 'b: 'a>(
             .map_err(plot_err)?;
     }
     for (k, t) in data.traces.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = t.pos_m.iter().step_by(5).map(|p| (p[0], p[1])).collect();
+        let pts: Vec<(f64, f64)> = t
+            .pos_m
+            .iter()
+            .flatten()
+            .step_by(5)
+            .map(|p| (p[0], p[1]))
+            .collect();
         chart
             .draw_series(std::iter::once(PathElement::new(
                 pts,

@@ -169,7 +169,7 @@ fn score(job: &TrainJob, loc: &Localizer, prepared: &[Prepared], split: &Split) 
     let base = evaluate::baselines(&train_set, job.train.window, &ev)?;
     let train_pos: Vec<[f64; 2]> = train_traces
         .iter()
-        .flat_map(|p| p.pos_m.iter().copied())
+        .flat_map(|p| p.pos_m.iter().flatten().copied())
         .collect();
     let coverage = evaluate::coverage(&train_pos, &ev);
     let uncertainty = evaluate::calibration(loc, &ev);

@@ -81,7 +81,7 @@ impl Augment {
     /// use rand::SeedableRng;
     /// let mut set = SequenceSet::default();
     /// let f = FeatureMatrix { channels: 1, n_samples: 8, data: (0..8).map(|i| i as f32).collect() };
-    /// set.push("a", f, vec![[0.0, 0.0]; 8]).unwrap();
+    /// set.push("a", f, Some(vec![[0.0, 0.0]; 8])).unwrap();
     /// let nz = Normalizer { feat_mean: vec![0.0], feat_std: vec![1.0], pos_mean: [0.0; 2], pos_std: [1.0; 2] };
     /// let refs = [WindowRef { trace: 0, end: 7 }];
     /// let mut out = Vec::new();
@@ -213,7 +213,7 @@ mod tests {
             n_samples: n,
             data,
         };
-        s.push("a", f, vec![[0.0, 0.0]; n]).unwrap();
+        s.push("a", f, Some(vec![[0.0, 0.0]; n])).unwrap();
         let nz = Normalizer {
             feat_mean: vec![40.0, -30.0],
             feat_std: vec![6.0, 4.0],

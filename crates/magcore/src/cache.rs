@@ -4,7 +4,7 @@
 //! Layout (little endian): the magic `MAGTRC01`, a `u64` header length, a JSON header
 //! (format version, one entry per trace with its metadata, length and which optional
 //! streams it has), then for each trace its arrays: `t_s` f64, `mag_ut` and `acc_ms2`
-//! f32 x 3, `gyro_rads` f32 x 3 (optional), `pos_m` f64 x 2, `z_m` f32 (optional), attitude
+//! f32 x 3, `gyro_rads` f32 x 3 (optional), `pos_m` f64 x 2 (when the header does not say `"pos": false`), `z_m` f32 (optional), attitude
 //! f32 x 4 as (i, j, k, w) (optional). Written by hand because no binary serde format is
 //! among the project's dependencies and the arrays are plain floats; writes are atomic.
 use std::path::Path;
@@ -33,8 +33,20 @@ struct Entry {
     rate_hz: f64,
     n: usize,
     gyro: bool,
+    /// Ground-truth positions follow (left out of the header when they do, so a cache of
+    /// traces with ground truth is the same bytes as before the flag existed).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pos: bool,
     z: bool,
     attitude: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// Serializes traces to bytes.
@@ -48,6 +60,7 @@ pub fn to_bytes(traces: &[Trace]) -> Result<Vec<u8>> {
                 rate_hz: t.rate_hz,
                 n: t.len(),
                 gyro: t.gyro_rads.is_some(),
+                pos: t.pos_m.is_some(),
                 z: t.z_m.is_some(),
                 attitude: t.world_from_device.is_some(),
             })
@@ -77,7 +90,7 @@ pub fn to_bytes(traces: &[Trace]) -> Result<Vec<u8>> {
         if let Some(g) = &t.gyro_rads {
             v3(&mut out, g);
         }
-        for p in &t.pos_m {
+        for p in t.pos_m.iter().flatten() {
             out.extend_from_slice(&p[0].to_le_bytes());
             out.extend_from_slice(&p[1].to_le_bytes());
         }
@@ -185,8 +198,12 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<Trace>> {
         let mag_ut = r.v3(n)?;
         let acc_ms2 = r.v3(n)?;
         let gyro_rads = if e.gyro { Some(r.v3(n)?) } else { None };
-        let pos = r.f64s(n * 2)?;
-        let pos_m = pos.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let pos_m = if e.pos {
+            let pos = r.f64s(r.times(n, 2)?)?;
+            Some(pos.chunks_exact(2).map(|c| [c[0], c[1]]).collect())
+        } else {
+            None
+        };
         let z_m = if e.z {
             Some(r.f32s(n)?.into_iter().map(f64::from).collect())
         } else {
@@ -299,7 +316,7 @@ mod tests {
             mag_ut: (0..n).map(|i| Vector3::new(i as f64, 2.0, -3.5)).collect(),
             acc_ms2: vec![Vector3::new(0.0, 0.0, 9.81); n],
             gyro_rads: Some(vec![Vector3::new(0.1, 0.0, 0.0); n]),
-            pos_m: (0..n).map(|i| [i as f64 * 0.1, 1.0]).collect(),
+            pos_m: Some((0..n).map(|i| [i as f64 * 0.1, 1.0]).collect()),
             z_m: None,
             world_from_device: Some(vec![UnitQuaternion::identity(); n]),
         }

@@ -209,24 +209,24 @@ impl BlockMean {
     }
 }
 
-/// Block means of `f` over `d` samples and the positions at each block's last sample
-/// (an incomplete last block is dropped).
+/// Block means of `f` over `d` samples and the positions at each block's last sample, when
+/// there are positions (an incomplete last block is dropped).
 ///
 /// ```
 /// use magcore::features::{decimate, FeatureMatrix};
 /// let f = FeatureMatrix { channels: 1, n_samples: 5, data: vec![1.0, 2.0, 3.0, 4.0, 5.0] };
 /// let pos: Vec<[f64; 2]> = (0..5).map(|i| [i as f64, 0.0]).collect();
-/// let (g, p) = decimate(&f, &pos, 2).unwrap();
+/// let (g, p) = decimate(&f, Some(&pos), 2).unwrap();
 /// assert_eq!(g.data, vec![1.5, 3.5]);
-/// assert_eq!(p, vec![[1.0, 0.0], [3.0, 0.0]]);
+/// assert_eq!(p, Some(vec![[1.0, 0.0], [3.0, 0.0]]));
 /// ```
 pub fn decimate(
     f: &FeatureMatrix,
-    pos: &[[f64; 2]],
+    pos: Option<&[[f64; 2]]>,
     d: usize,
-) -> Result<(FeatureMatrix, Vec<[f64; 2]>)> {
+) -> Result<(FeatureMatrix, Option<Vec<[f64; 2]>>)> {
     let mut block = BlockMean::new(f.channels, d)?;
-    let m = f.n_samples.min(pos.len()) / d;
+    let m = f.n_samples.min(pos.map_or(usize::MAX, <[_]>::len)) / d;
     let mut data = vec![0f32; f.channels * m];
     let (mut sample, mut mean) = (vec![0f32; f.channels], vec![0f32; f.channels]);
     let mut k = 0;
@@ -241,7 +241,7 @@ pub fn decimate(
             k += 1;
         }
     }
-    let pos = (0..m).map(|k| pos[k * d + d - 1]).collect();
+    let pos = pos.map(|pos| (0..m).map(|k| pos[k * d + d - 1]).collect());
     Ok((
         FeatureMatrix {
             channels: f.channels,
@@ -340,7 +340,7 @@ mod tests {
             data: (0..2 * n).map(|i| (i as f32 * 0.37).sin() * 40.0).collect(),
         };
         let pos: Vec<[f64; 2]> = (0..n).map(|i| [i as f64, 0.0]).collect();
-        let (g, _) = decimate(&f, &pos, 4).unwrap();
+        let (g, _) = decimate(&f, Some(&pos), 4).unwrap();
         let mut b = BlockMean::new(2, 4).unwrap();
         let mut out = [0f32; 2];
         let mut got = vec![Vec::new(); 2];

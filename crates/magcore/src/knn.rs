@@ -13,7 +13,7 @@
 //! let data: Vec<f32> = x.iter().map(|x| (x * 1.3).sin() as f32)
 //!     .chain(x.iter().map(|x| (x * 0.4).cos() as f32)).collect();
 //! let mut set = SequenceSet::default();
-//! set.push("walk", FeatureMatrix { channels: 2, n_samples: n, data }, x.iter().map(|x| [*x, 0.0]).collect()).unwrap();
+//! set.push("walk", FeatureMatrix { channels: 2, n_samples: n, data }, Some(x.iter().map(|x| [*x, 0.0]).collect())).unwrap();
 //! let w = set.windows(WindowConfig { len: 50, stride: 1 }, None);
 //! let knn = KnnFingerprint::fit(&set, &w, 50, 1, 5).unwrap();
 //! let pred = knn.predict(&set, &w[100..101]).unwrap();
@@ -278,7 +278,7 @@ mod tests {
                     n_samples: n,
                     data,
                 },
-                pos,
+                Some(pos),
             )
             .unwrap();
         }

@@ -43,7 +43,13 @@ impl Normalizer {
                     sq[ch] += (v as f64) * (v as f64);
                 }
             }
-            for p in &set.positions[i] {
+            let positions = set.positions[i].as_ref().ok_or_else(|| {
+                Error::data(
+                    &set.trace_ids[i],
+                    "the recording has no ground-truth positions (x, y), which training needs",
+                )
+            })?;
+            for p in positions {
                 for a in 0..2 {
                     psum[a] += p[a];
                     psq[a] += p[a] * p[a];
@@ -127,7 +133,7 @@ mod tests {
                 n_samples: 10,
                 data,
             },
-            vec![[1.0, 2.0]; 10],
+            Some(vec![[1.0, 2.0]; 10]),
         )
         .unwrap();
         let nz = Normalizer::fit(&s, &[0]).unwrap();

@@ -15,7 +15,7 @@
 //!     mag_ut: (0..n).map(|i| Vector3::new(20.0, (i as f64 * 0.05).sin() * 5.0, -45.0)).collect(),
 //!     acc_ms2: vec![Vector3::new(0.0, 0.0, 9.81); n],
 //!     gyro_rads: None,
-//!     pos_m: (0..n).map(|i| [i as f64 * 0.02, 0.0]).collect(),
+//!     pos_m: Some((0..n).map(|i| [i as f64 * 0.02, 0.0]).collect()),
 //!     z_m: None,
 //!     world_from_device: None,
 //! };
@@ -89,8 +89,8 @@ pub struct Prepared {
     pub acc_ms2: Vec<Vector3<f64>>,
     /// Gyroscope, rad/s, when present.
     pub gyro_rads: Option<Vec<Vector3<f64>>>,
-    /// Ground-truth (x, y), m.
-    pub pos_m: Vec<[f64; 2]>,
+    /// Ground-truth (x, y), m; `None` for a recording without ground truth.
+    pub pos_m: Option<Vec<[f64; 2]>>,
 }
 
 impl Prepared {
@@ -256,7 +256,7 @@ impl Pipeline {
             if d == 1 {
                 set.push(p.id.clone(), f, p.pos_m.clone())?;
             } else {
-                let (f, pos) = features::decimate(&f, &p.pos_m, d)?;
+                let (f, pos) = features::decimate(&f, p.pos_m.as_deref(), d)?;
                 set.push(p.id.clone(), f, pos)?;
             }
         }
@@ -334,7 +334,7 @@ mod tests {
                 ..Default::default()
             },
             rate_hz: 50.0,
-            pos_m: t_s.iter().map(|t| [*t, 0.0]).collect(),
+            pos_m: Some(t_s.iter().map(|t| [*t, 0.0]).collect()),
             t_s,
             mag_ut,
             acc_ms2,
@@ -587,7 +587,7 @@ mod tests {
             let want = if n < len { 0 } else { (n - len) / stride + 1 };
             prop_assert_eq!(cfg.count(n), want);
             let mut set = SequenceSet::default();
-            set.push("a", FeatureMatrix { channels: 1, n_samples: n, data: vec![0.0; n] }, vec![[0.0, 0.0]; n]).unwrap();
+            set.push("a", FeatureMatrix { channels: 1, n_samples: n, data: vec![0.0; n] }, Some(vec![[0.0, 0.0]; n])).unwrap();
             let w = set.windows(cfg, None);
             prop_assert_eq!(w.len(), want);
             prop_assert!(w.iter().all(|r| r.end + 1 >= len && r.end < n));
@@ -695,7 +695,10 @@ mod tests {
             let want: f32 = f.channel(c)[10..15].iter().sum::<f32>() / 5.0;
             assert!((g.channel(c)[2] - want).abs() < 1e-3);
         }
-        assert_eq!(dec.positions[0][2], full.positions[0][14]);
+        assert_eq!(
+            dec.positions[0].as_ref().unwrap()[2],
+            full.positions[0].as_ref().unwrap()[14]
+        );
         assert_eq!(p5.source_index(2), 14);
         let bad = Pipeline {
             decimate: 0,

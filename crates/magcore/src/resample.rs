@@ -116,6 +116,128 @@ pub fn grid(seg: Segment, rate_hz: f64) -> Vec<f64> {
         .collect()
 }
 
+/// What a [`StreamResampler`] did with a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Continuity {
+    /// The first sample: the clock starts at its time.
+    Start,
+    /// Within `max_gap_s` of the previous sample: the clock runs on.
+    Continued,
+    /// More than `max_gap_s` after the previous sample: nothing is interpolated across the
+    /// gap (the offline readers split a recording there, [`segments`]); the clock starts
+    /// over at this sample.
+    Gap,
+}
+
+/// The uniform clock of [`grid`] and the linear interpolation of [`interp_vec3`], one
+/// sample at a time, for samples that arrive at any rate or with jittered times: each pushed
+/// sample yields the grid samples it completes. On a gap-free stretch it gives the same
+/// numbers as the offline path (a test holds it to 1e-12).
+///
+/// ```
+/// use magcore::resample::{Continuity, StreamResampler};
+/// let mut r = StreamResampler::<1>::new(50.0, 0.2).unwrap();
+/// let mut out = Vec::new();
+/// assert_eq!(r.push(0.0, [0.0], &mut out).unwrap(), Continuity::Start);
+/// r.push(0.01, [1.0], &mut out).unwrap(); // 100 Hz in: nothing due yet
+/// r.push(0.02, [2.0], &mut out).unwrap();
+/// assert_eq!(out, [(0.0, [0.0]), (0.02, [2.0])]);
+/// assert!(r.push(0.015, [9.0], &mut out).unwrap_err().to_string().contains("backwards"));
+/// assert_eq!(r.push(1.0, [3.0], &mut out).unwrap(), Continuity::Gap);
+/// ```
+#[derive(Debug, Clone)]
+pub struct StreamResampler<const N: usize> {
+    rate_hz: f64,
+    max_gap_s: f64,
+    /// Time of the clock's first tick.
+    start_s: f64,
+    /// Index of the next tick due.
+    next_k: u64,
+    /// The last sample pushed.
+    prev: Option<(f64, [f64; N])>,
+}
+
+impl<const N: usize> StreamResampler<N> {
+    /// A clock of `rate_hz` that bridges steps up to `max_gap_s` seconds.
+    pub fn new(rate_hz: f64, max_gap_s: f64) -> crate::Result<Self> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(crate::Error::config(
+                "rate_hz",
+                format!("{rate_hz} is not a positive number"),
+            ));
+        }
+        if !(max_gap_s.is_finite() && max_gap_s > 0.0) {
+            return Err(crate::Error::config(
+                "max_gap_s",
+                format!("{max_gap_s} is not a positive number"),
+            ));
+        }
+        Ok(StreamResampler {
+            rate_hz,
+            max_gap_s,
+            start_s: 0.0,
+            next_k: 0,
+            prev: None,
+        })
+    }
+
+    /// Feeds the sample `v` taken at `t_s` (seconds, increasing) and appends to `out` the
+    /// ticks `(time, value)` it completes. A time that is not finite, repeats or goes
+    /// backwards is an error, and the sample is not taken.
+    pub fn push(
+        &mut self,
+        t_s: f64,
+        v: [f64; N],
+        out: &mut Vec<(f64, [f64; N])>,
+    ) -> crate::Result<Continuity> {
+        let bad = |m: String| crate::Error::data("stream", m);
+        if !t_s.is_finite() || v.iter().any(|x| !x.is_finite()) {
+            return Err(bad(format!("sample at {t_s} s is not finite")));
+        }
+        let Some((tp, vp)) = self.prev else {
+            self.start(t_s, v, out);
+            return Ok(Continuity::Start);
+        };
+        if t_s <= tp {
+            let how = if t_s == tp {
+                "repeats"
+            } else {
+                "went backwards"
+            };
+            return Err(bad(format!(
+                "time {how}: a sample at {t_s} s after one at {tp} s (samples must come in \
+                 increasing time)"
+            )));
+        }
+        if t_s - tp > self.max_gap_s {
+            self.start(t_s, v, out);
+            return Ok(Continuity::Gap);
+        }
+        loop {
+            let g = self.start_s + self.next_k as f64 / self.rate_hz;
+            if g > t_s + 1e-9 {
+                break;
+            }
+            let value = if g >= t_s {
+                v
+            } else {
+                let f = ((g - tp) / (t_s - tp)).clamp(0.0, 1.0);
+                std::array::from_fn(|c| vp[c] + (v[c] - vp[c]) * f)
+            };
+            out.push((g.min(t_s), value));
+            self.next_k += 1;
+        }
+        self.prev = Some((t_s, v));
+        Ok(Continuity::Continued)
+    }
+
+    /// Starts the clock at the sample `(t_s, v)`, its first tick.
+    fn start(&mut self, t_s: f64, v: [f64; N], out: &mut Vec<(f64, [f64; N])>) {
+        (self.start_s, self.next_k, self.prev) = (t_s, 1, Some((t_s, v)));
+        out.push((t_s, v));
+    }
+}
+
 /// Walks a sorted time list once for a sorted grid and yields, per grid time, the two
 /// neighbouring sample indices and the fraction between them (clamped to the ends).
 struct Brackets<'a> {
@@ -360,5 +482,44 @@ mod tests {
             .collect();
         assert_relative_eq!(median_rate_hz(&t).unwrap(), 50.0, epsilon = 1e-6);
         assert!(median_rate_hz(&[1.0]).is_none());
+    }
+
+    #[test]
+    fn the_stream_resampler_gives_the_offline_grid_and_values() {
+        // Jittered 100 Hz samples with one 0.5 s gap.
+        let mut t = Vec::new();
+        let mut x = 0.0;
+        for k in 0..400 {
+            x += 0.01 + 0.003 * ((k * 7919) % 13) as f64 / 13.0;
+            if k == 250 {
+                x += 0.5;
+            }
+            t.push(x);
+        }
+        let v: Vec<Vector3<f64>> = t
+            .iter()
+            .map(|&s| Vector3::new(s.sin(), (3.0 * s).cos(), s * s))
+            .collect();
+        let mut offline = Vec::new();
+        for seg in segments(&[&t], 0.2) {
+            let g = grid(seg, 50.0);
+            let vals = interp_vec3(&t, &v, &g);
+            offline.extend(g.into_iter().zip(vals));
+        }
+        let mut r = StreamResampler::<3>::new(50.0, 0.2).unwrap();
+        let (mut out, mut gaps) = (Vec::new(), 0);
+        for (s, x) in t.iter().zip(&v) {
+            if r.push(*s, [x.x, x.y, x.z], &mut out).unwrap() == Continuity::Gap {
+                gaps += 1;
+            }
+        }
+        assert_eq!(gaps, 1);
+        assert_eq!(out.len(), offline.len());
+        for ((ts, a), (to, b)) in out.iter().zip(&offline) {
+            assert!((ts - to).abs() < 1e-9, "{ts} {to}");
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-12, "{ts}: {a:?} {b:?}");
+            }
+        }
     }
 }

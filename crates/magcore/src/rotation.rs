@@ -543,7 +543,7 @@ mod tests {
             mag_ut: vec![Vector3::x(); n],
             acc_ms2: vec![Vector3::new(0.0, 0.0, 9.81); n],
             gyro_rads: Some(vec![Vector3::zeros(); n]),
-            pos_m: vec![[0.0, 0.0]; n],
+            pos_m: Some(vec![[0.0, 0.0]; n]),
             z_m: None,
             world_from_device: Some(vec![UnitQuaternion::identity(); n]),
         };

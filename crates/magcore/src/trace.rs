@@ -147,8 +147,10 @@ pub struct Trace {
     pub acc_ms2: Vec<Vector3<f64>>,
     /// Gyroscope, rad/s, when present.
     pub gyro_rads: Option<Vec<Vector3<f64>>>,
-    /// Ground-truth position (x, y) in metres in the building frame.
-    pub pos_m: Vec<[f64; 2]>,
+    /// Ground-truth position (x, y) in metres in the building frame, one per sample; `None`
+    /// for a recording without ground truth (a phone in production: localize it, but do
+    /// not train or evaluate on it, [`Trace::truth`]).
+    pub pos_m: Option<Vec<[f64; 2]>>,
     /// Ground-truth height in metres, when known.
     pub z_m: Option<Vec<f64>>,
     /// Device attitude (world from device) when known: ILC rotation vector, simulator truth.
@@ -174,9 +176,41 @@ impl Trace {
         }
     }
 
-    /// Length of the ground-truth path in the (x, y) plane, metres.
-    pub fn distance_m(&self) -> f64 {
-        crate::geometry::path_length(&self.pos_m)
+    /// The ground-truth positions, or an error naming the trace's source and `purpose` (what
+    /// needed them) when the recording has none.
+    ///
+    /// ```
+    /// use magcore::{Trace, TraceMeta};
+    /// let mut trace = Trace {
+    ///     meta: TraceMeta::default(), rate_hz: 50.0, t_s: vec![0.0, 0.02],
+    ///     mag_ut: vec![Default::default(); 2], acc_ms2: vec![Default::default(); 2],
+    ///     gyro_rads: None, pos_m: Some(vec![[0.0, 0.0]; 2]), z_m: None, world_from_device: None,
+    /// };
+    /// assert_eq!(trace.truth("evaluation").unwrap().len(), 2);
+    /// trace.pos_m = None;
+    /// let e = trace.truth("evaluation").unwrap_err().to_string();
+    /// assert!(e.contains("no ground-truth positions") && e.contains("evaluation"), "{e}");
+    /// ```
+    pub fn truth(&self, purpose: &str) -> Result<&[[f64; 2]]> {
+        self.pos_m.as_deref().ok_or_else(|| {
+            Error::data(
+                &self.meta.source,
+                format!(
+                    "the recording has no ground-truth positions (x, y), which {purpose} needs"
+                ),
+            )
+        })
+    }
+
+    /// Whether the trace has ground-truth positions.
+    pub fn has_truth(&self) -> bool {
+        self.pos_m.is_some()
+    }
+
+    /// Length of the ground-truth path in the (x, y) plane, metres (`None` without ground
+    /// truth).
+    pub fn distance_m(&self) -> Option<f64> {
+        self.pos_m.as_deref().map(crate::geometry::path_length)
     }
 
     /// Checks that every per-sample vector has the trace's length and that values are finite.
@@ -194,7 +228,9 @@ impl Trace {
         };
         check("mag_ut", self.mag_ut.len())?;
         check("acc_ms2", self.acc_ms2.len())?;
-        check("pos_m", self.pos_m.len())?;
+        if let Some(p) = &self.pos_m {
+            check("pos_m", p.len())?;
+        }
         if let Some(g) = &self.gyro_rads {
             check("gyro_rads", g.len())?;
         }
@@ -226,6 +262,7 @@ impl Trace {
         if let Some(i) = self
             .pos_m
             .iter()
+            .flatten()
             .position(|p| !(p[0].is_finite() && p[1].is_finite()))
         {
             return Err(Error::data(
@@ -246,7 +283,7 @@ impl Trace {
             mag_ut: self.mag_ut[range.clone()].to_vec(),
             acc_ms2: self.acc_ms2[range.clone()].to_vec(),
             gyro_rads: self.gyro_rads.as_ref().map(|g| g[range.clone()].to_vec()),
-            pos_m: self.pos_m[range.clone()].to_vec(),
+            pos_m: self.pos_m.as_ref().map(|p| p[range.clone()].to_vec()),
             z_m: self.z_m.as_ref().map(|z| z[range.clone()].to_vec()),
             world_from_device: self
                 .world_from_device

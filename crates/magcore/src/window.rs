@@ -68,8 +68,9 @@ pub struct WindowRef {
 pub struct SequenceSet {
     /// Features of each trace.
     pub features: Vec<FeatureMatrix>,
-    /// Ground-truth (x, y) of each sample of each trace.
-    pub positions: Vec<Vec<[f64; 2]>>,
+    /// Ground-truth (x, y) of each sample of each trace (`None` for a recording without
+    /// ground truth: its windows can be localized, not scored).
+    pub positions: Vec<Option<Vec<[f64; 2]>>>,
     /// Identifier of each trace (for reports and split manifests).
     pub trace_ids: Vec<String>,
 }
@@ -90,14 +91,14 @@ impl SequenceSet {
         self.features.first().map_or(0, |f| f.channels)
     }
 
-    /// Adds one trace's features and positions.
+    /// Adds one trace's features and positions (`None` without ground truth).
     pub fn push(
         &mut self,
         id: impl Into<String>,
         features: FeatureMatrix,
-        positions: Vec<[f64; 2]>,
+        positions: Option<Vec<[f64; 2]>>,
     ) -> Result<()> {
-        if features.n_samples != positions.len() {
+        if let Some(positions) = positions.as_ref().filter(|p| p.len() != features.n_samples) {
             return Err(Error::data(
                 "",
                 format!(
@@ -141,10 +142,21 @@ impl SequenceSet {
         out
     }
 
-    /// Target (position at the last sample) of each window.
+    /// Whether every trace of the set has ground-truth positions.
+    pub fn has_truth(&self) -> bool {
+        self.positions.iter().all(Option::is_some)
+    }
+
+    /// Target (position at the last sample) of each window; NaN for a window of a trace
+    /// without ground truth (training and evaluation refuse such sets first,
+    /// [`SequenceSet::has_truth`]).
     pub fn targets(&self, refs: &[WindowRef]) -> Vec<[f64; 2]> {
         refs.iter()
-            .map(|r| self.positions[r.trace][r.end])
+            .map(|r| {
+                self.positions[r.trace]
+                    .as_ref()
+                    .map_or([f64::NAN; 2], |p| p[r.end])
+            })
             .collect()
     }
 
@@ -178,7 +190,7 @@ mod tests {
                 n_samples: n,
                 data,
             };
-            s.push(id, f, (0..n).map(|i| [i as f64, 0.0]).collect())
+            s.push(id, f, Some((0..n).map(|i| [i as f64, 0.0]).collect()))
                 .unwrap();
         }
         s

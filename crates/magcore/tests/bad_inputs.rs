@@ -295,10 +295,16 @@ fn csv_cases() -> Vec<Case> {
             csv_drop_columns(&ok, &["ax", "ay", "az"]),
             err(&["walk.csv:1:", "a header with column ax"]),
         ),
+        // A recording without ground truth reads (for localization), without positions.
         csv_case(
             "csv_no_ground_truth",
             csv_drop_columns(&ok, &["x", "y"]),
-            err(&["walk.csv:1:", "a header with column x"]),
+            repaired(&[], 0, 1),
+        ),
+        csv_case(
+            "csv_x_without_y",
+            csv_drop_columns(&ok, &["y"]),
+            err(&["walk.csv:1:", "both of x,y or neither"]),
         ),
         csv_case(
             "csv_two_of_three_gyro_columns",

@@ -1,11 +1,10 @@
-//! Inference from a run directory: [`Localizer`] (whole traces, window sets, raw windows)
-//! and [`StreamLocator`] (one 50 Hz sample at a time, causal gravity).
-use std::collections::VecDeque;
+//! Inference from a run directory: [`Localizer`] (whole traces, window sets, raw windows),
+//! its positions as [`Fix`]es; [`crate::stream::StreamLocator`] is the one-sample-at-a-time
+//! form.
 use std::path::Path;
 
 use burn::prelude::*;
 use magcore::features::FeatureSet;
-use magcore::features::{ImuSample, StreamFeatures};
 use magcore::normalize::Normalizer;
 use magcore::pipeline::Pipeline;
 use magcore::rotation::RotationSpec;
@@ -20,6 +19,52 @@ use crate::uncertainty::{Estimate, HeadFitConfig, UNCERTAINTY_FILE, UncertaintyH
 
 /// Windows per forward call in batched prediction.
 pub const PREDICT_BATCH: usize = 256;
+
+/// A position at a time: what [`Localizer::locate_estimates`] and
+/// [`crate::stream::StreamLocator::push`] give.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Fix {
+    /// Time of the window's last sample, s (the recording's own clock).
+    pub t_s: f64,
+    /// Position (x, y), m, in the building frame of the training data.
+    pub pos_m: [f64; 2],
+    /// Covariance of the position, m², from the run's uncertainty head (`None` when the run
+    /// has none).
+    pub cov_m2: Option<[[f64; 2]; 2]>,
+}
+
+impl Fix {
+    /// The fix of a position with its uncertainty, at `t_s`.
+    pub fn from_estimate(t_s: f64, e: &Estimate) -> Fix {
+        let [sx, sy] = e.sd_m;
+        let c = e.rho * sx * sy;
+        Fix {
+            t_s,
+            pos_m: e.pos,
+            cov_m2: Some([[sx * sx, c], [c, sy * sy]]),
+        }
+    }
+
+    /// The position with its uncertainty, when the fix has a covariance.
+    ///
+    /// ```
+    /// use magnet_model::{Fix, uncertainty::Estimate};
+    /// let e = Estimate { pos: [1.0, 2.0], sd_m: [0.5, 2.0], rho: 0.25 };
+    /// let f = Fix::from_estimate(3.0, &e);
+    /// assert_eq!(f.cov_m2, Some([[0.25, 0.25], [0.25, 4.0]]));
+    /// let back = f.estimate().unwrap();
+    /// assert!((back.rho - 0.25).abs() < 1e-12 && back.sd_m == [0.5, 2.0]);
+    /// ```
+    pub fn estimate(&self) -> Option<Estimate> {
+        let [[xx, xy], [_, yy]] = self.cov_m2?;
+        let sd_m = [xx.sqrt(), yy.sqrt()];
+        Some(Estimate {
+            pos: self.pos_m,
+            sd_m,
+            rho: xy / (sd_m[0] * sd_m[1]),
+        })
+    }
+}
 
 /// A trained network with its feature pipeline, window and normalizer.
 #[derive(Debug, Clone)]
@@ -133,7 +178,7 @@ impl Localizer {
         }
     }
 
-    fn channels(&self) -> usize {
+    pub(crate) fn channels(&self) -> usize {
         self.config.in_channels
     }
 
@@ -168,7 +213,7 @@ impl Localizer {
     }
 
     /// Normalizes `[n, C, W]` features in place.
-    fn normalize(&self, buf: &mut [f32]) {
+    pub(crate) fn normalize(&self, buf: &mut [f32]) {
         let (c, w) = (self.channels(), self.config.window.len);
         let nz = &self.config.normalizer;
         for (i, v) in buf.iter_mut().enumerate() {
@@ -179,7 +224,7 @@ impl Localizer {
 
     /// The allocation-free one-window workspace of this network, when it is a MagNet
     /// computing with [`ConvImpl::Dilated`].
-    fn plan(&self) -> Option<crate::dilated::plan::MagNetPlan> {
+    pub(crate) fn plan(&self) -> Option<crate::dilated::plan::MagNetPlan> {
         match &self.network {
             Network::MagNet(n) if n.convs.iter().all(|c| c.imp == ConvImpl::Dilated) => {
                 crate::dilated::plan::MagNetPlan::new(n, self.config.window.len).ok()
@@ -189,13 +234,18 @@ impl Localizer {
     }
 
     /// [`Localizer::forward_raw`] appending the positions to `out`.
-    fn run_normalizing(&self, buf: &mut [f32], n: usize, out: &mut Vec<[f64; 2]>) -> Result<()> {
+    pub(crate) fn run_normalizing(
+        &self,
+        buf: &mut [f32],
+        n: usize,
+        out: &mut Vec<[f64; 2]>,
+    ) -> Result<()> {
         out.extend(self.forward_raw(buf, n, false)?.0);
         Ok(())
     }
 
     /// Like `run_normalizing`, with the head's covariance for every window.
-    fn run_normalizing_estimates(
+    pub(crate) fn run_normalizing_estimates(
         &self,
         head: &UncertaintyHead,
         buf: &mut [f32],
@@ -280,11 +330,16 @@ impl Localizer {
         Ok(out)
     }
 
-    /// [`Localizer::locate`] with the uncertainty of every position: `(t_s, estimate)`.
-    pub fn locate_estimates(&self, trace: &Trace, stride: usize) -> Result<Vec<(f64, Estimate)>> {
+    /// [`Localizer::locate`] with the uncertainty of every position (an error when the run
+    /// has no uncertainty head).
+    pub fn locate_estimates(&self, trace: &Trace, stride: usize) -> Result<Vec<Fix>> {
         let (set, refs) = self.trace_windows(trace, stride)?;
         let est = self.estimate_set(&set, &refs)?;
-        Ok(self.timed(trace, &refs, est))
+        Ok(self
+            .timed(trace, &refs, est)
+            .into_iter()
+            .map(|(t, e)| Fix::from_estimate(t, &e))
+            .collect())
     }
 
     /// Positions (m) of `n` raw (unnormalized) feature windows laid out `[n, C, W]`
@@ -381,159 +436,11 @@ impl Localizer {
     }
 }
 
-/// Streaming localization: push one sample at a time, get a position every `every`
-/// samples once a full window is in.
-///
-/// Features come from [`magcore::features::StreamFeatures`], the streaming form of the
-/// pipeline's kernel: gravity is the pipeline's causal variant (a zero-phase Butterworth
-/// becomes the causal Butterworth of the same cutoff; Madgwick is causal already), so its
-/// first seconds differ slightly from the offline [`Localizer::locate`].
-#[derive(Debug, Clone)]
-pub struct StreamLocator {
-    loc: Localizer,
-    features: StreamFeatures,
-    every: usize,
-    channels: Vec<VecDeque<f32>>,
-    since_last: usize,
-    /// The latest (decimated) feature sample.
-    features_out: Vec<f32>,
-    buf: Vec<f32>,
-    /// One-window workspace (MagNet with the dilated kernel): no allocation per position.
-    plan: Option<crate::dilated::plan::MagNetPlan>,
-}
-
-impl StreamLocator {
-    /// A stream over `loc`'s model yielding a position every `every` samples.
-    pub fn new(loc: &Localizer, every: usize) -> Result<StreamLocator> {
-        if every == 0 {
-            return Err(ModelError::config("every", "must be at least 1"));
-        }
-        let p = loc.pipeline();
-        let features = StreamFeatures::new(
-            p.features,
-            &p.gravity,
-            magcore::trace::DEFAULT_RATE_HZ,
-            p.decimate.max(1),
-        )?;
-        let w = loc.window().len;
-        Ok(StreamLocator {
-            loc: loc.clone(),
-            features,
-            every,
-            channels: vec![VecDeque::with_capacity(w + 1); loc.channels()],
-            since_last: 0,
-            features_out: vec![0.0; loc.channels()],
-            buf: Vec::with_capacity(w * loc.channels()),
-            plan: loc.plan(),
-        })
-    }
-
-    /// Feeds one sample (the gyroscope is needed when the pipeline uses Madgwick).
-    /// Returns `(t_s, position)` when a position is due.
-    pub fn push(&mut self, sample: &ImuSample) -> Result<Option<(f64, [f64; 2])>> {
-        let t_s = sample.t_s;
-        self.since_last += 1;
-        let complete = self
-            .features
-            .push(sample, &mut self.features_out)
-            .map_err(|e| match e {
-                magcore::Error::Data { message, .. } => ModelError::Input(message),
-                other => other.into(),
-            })?;
-        if !complete {
-            return Ok(None);
-        }
-        let w = self.loc.window().len;
-        for (ch, v) in self.channels.iter_mut().zip(&self.features_out) {
-            if ch.len() == w {
-                ch.pop_front();
-            }
-            ch.push_back(*v);
-        }
-        if self.channels[0].len() < w || self.since_last < self.every {
-            return Ok(None);
-        }
-        self.since_last = 0;
-        self.buf.clear();
-        for ch in &self.channels {
-            self.buf.extend(ch.iter());
-        }
-        if let Some(plan) = self.plan.as_mut() {
-            self.loc.normalize(&mut self.buf);
-            let y = plan.forward(&self.buf);
-            return Ok(Some((t_s, self.loc.config.normalizer.target_to_pos(y))));
-        }
-        let mut out = Vec::with_capacity(1);
-        let mut buf = std::mem::take(&mut self.buf);
-        let r = self.loc.run_normalizing(&mut buf, 1, &mut out);
-        self.buf = buf;
-        r?;
-        Ok(out.first().map(|p| (t_s, *p)))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::artifact::{ArtifactConfig, Meta, save, weights_bytes};
-    use crate::network::Arch;
-    use crate::testutil::{tiny_config, toy_set};
-    use magcore::trace::TraceMeta;
-
-    fn model(features: FeatureSet) -> (ArtifactConfig, Network) {
-        let c = features.channels();
-        let cfg = tiny_config();
-        let network = Arch::S.network(c, cfg.layers.as_deref()).unwrap();
-        let net = network.init_seeded(&Device::flex(), 3);
-        let normalizer = Normalizer {
-            feat_mean: (0..c).map(|i| 10.0 * i as f32).collect(),
-            feat_std: vec![20.0; c],
-            pos_mean: [5.0, 6.0],
-            pos_std: [2.0, 3.0],
-        };
-        let pipeline = Pipeline {
-            features,
-            ..Pipeline::default()
-        };
-        (
-            ArtifactConfig {
-                arch: Arch::S,
-                in_channels: c,
-                network,
-                pipeline,
-                window: cfg.window,
-                normalizer,
-            },
-            net,
-        )
-    }
-
-    fn saved(features: FeatureSet) -> (tempfile::TempDir, Localizer) {
-        let (cfg, net) = model(features);
-        let dir = tempfile::tempdir().unwrap();
-        save(dir.path(), &cfg, &weights_bytes(&net).unwrap(), 3).unwrap();
-        (dir, Localizer::from_parts(cfg, net).unwrap())
-    }
-
-    fn trace(n: usize) -> Trace {
-        Trace {
-            meta: TraceMeta {
-                building: "t".into(),
-                trial: "1".into(),
-                ..Default::default()
-            },
-            rate_hz: 50.0,
-            t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
-            mag_ut: (0..n)
-                .map(|i| [20.0, 5.0 * (i as f64 * 0.1).sin(), -45.0].into())
-                .collect(),
-            acc_ms2: vec![[0.0, 0.0, 9.81].into(); n],
-            gyro_rads: None,
-            pos_m: (0..n).map(|i| [i as f64 * 0.02, 1.0]).collect(),
-            z_m: None,
-            world_from_device: None,
-        }
-    }
+    use crate::artifact::Meta;
+    use crate::testutil::{saved, toy_set, trace};
 
     #[test]
     fn predictions_survive_save_and_load() {
@@ -562,7 +469,7 @@ mod tests {
             n_samples: 20,
             data: vec![0.0; 60],
         };
-        set.push("a", f, vec![[0.0, 0.0]; 20]).unwrap();
+        set.push("a", f, Some(vec![[0.0, 0.0]; 20])).unwrap();
         assert!(
             loc.predict_set(&set, &set.windows(loc.window(), None))
                 .is_err()
@@ -628,59 +535,5 @@ mod tests {
             out.iter()
                 .all(|(_, p)| p[0].is_finite() && p[1].is_finite())
         );
-    }
-
-    /// Pushes every sample of `t` into a stream over `loc` yielding every `every` samples.
-    fn stream_all(loc: &Localizer, t: &Trace, every: usize) -> Vec<(f64, [f64; 2])> {
-        let mut s = StreamLocator::new(loc, every).unwrap();
-        let v = |x: &[f64]| [x[0], x[1], x[2]];
-        (0..t.len())
-            .filter_map(|i| {
-                let (m, a) = (v(t.mag_ut[i].as_slice()), v(t.acc_ms2[i].as_slice()));
-                let sample = ImuSample {
-                    t_s: t.t_s[i],
-                    mag_ut: m,
-                    acc_ms2: a,
-                    gyro_rads: None,
-                };
-                s.push(&sample).unwrap()
-            })
-            .collect()
-    }
-
-    fn assert_same_positions(a: &[(f64, [f64; 2])], b: &[(f64, [f64; 2])], what: &str) {
-        assert_eq!(a.len(), b.len(), "{what}");
-        for (a, b) in a.iter().zip(b) {
-            assert_eq!(a.0, b.0);
-            assert!(
-                (a.1[0] - b.1[0]).abs() < 1e-4 && (a.1[1] - b.1[1]).abs() < 1e-4,
-                "{what}: {a:?} vs {b:?}"
-            );
-        }
-    }
-
-    #[test]
-    fn stream_matches_offline_when_gravity_is_steady() {
-        for features in [FeatureSet::Raw, FeatureSet::Inv] {
-            let (_d, loc) = saved(features);
-            let t = trace(120);
-            let offline = loc.locate(&t, 10).unwrap();
-            assert_same_positions(&stream_all(&loc, &t, 10), &offline, features.name());
-        }
-    }
-
-    #[test]
-    fn decimated_stream_matches_offline_and_times_are_block_ends() {
-        for features in [FeatureSet::Raw, FeatureSet::Inv] {
-            let (mut cfg, net) = model(features);
-            cfg.pipeline.decimate = 3;
-            let loc = Localizer::from_parts(cfg, net).unwrap();
-            let t = trace(360);
-            let offline = loc.locate(&t, 2).unwrap();
-            assert!(!offline.is_empty());
-            let w = loc.window().len;
-            assert_eq!(offline[0].0, t.t_s[3 * (w - 1) + 2]);
-            assert_same_positions(&stream_all(&loc, &t, 6), &offline, features.name());
-        }
     }
 }

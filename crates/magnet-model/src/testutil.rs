@@ -6,9 +6,15 @@ use magcore::window::{SequenceSet, WindowConfig};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
+use crate::artifact::{ArtifactConfig, save, weights_bytes};
+use crate::localizer::Localizer;
 use crate::magnet::ConvLayer;
 use crate::network::{Arch, Network};
 use crate::train::{Schedule, TrainConfig, ValRotation};
+use magcore::features::FeatureSet;
+use magcore::normalize::Normalizer;
+use magcore::pipeline::Pipeline;
+use magcore::trace::{Trace, TraceMeta};
 
 /// `n` values uniform in [-0.5, 0.5), from `Pcg64Mcg` seeded with `seed` (exact, portable
 /// test inputs: never flex's process-wide RNG).
@@ -37,7 +43,7 @@ pub fn toy_set(n: usize, len: usize, seed: u64) -> SequenceSet {
                 n_samples: len,
                 data,
             },
-            vec![[x, y]; len],
+            Some(vec![[x, y]; len]),
         )
         .expect("consistent toy trace");
     }
@@ -88,4 +94,62 @@ pub fn params_of(net: &Network) -> Vec<f32> {
     let mut c = Collect(Vec::new());
     net.visit(&mut c);
     c.0
+}
+
+/// A tiny saved-able model of `features` with a made-up normalizer.
+pub fn model(features: FeatureSet) -> (ArtifactConfig, Network) {
+    let c = features.channels();
+    let cfg = tiny_config();
+    let network = Arch::S.network(c, cfg.layers.as_deref()).unwrap();
+    let net = network.init_seeded(&Device::flex(), 3);
+    let normalizer = Normalizer {
+        feat_mean: (0..c).map(|i| 10.0 * i as f32).collect(),
+        feat_std: vec![20.0; c],
+        pos_mean: [5.0, 6.0],
+        pos_std: [2.0, 3.0],
+    };
+    let pipeline = Pipeline {
+        features,
+        ..Pipeline::default()
+    };
+    (
+        ArtifactConfig {
+            arch: Arch::S,
+            in_channels: c,
+            network,
+            pipeline,
+            window: cfg.window,
+            normalizer,
+        },
+        net,
+    )
+}
+
+/// [`model`] saved to a temporary run directory, and its localizer.
+pub fn saved(features: FeatureSet) -> (tempfile::TempDir, Localizer) {
+    let (cfg, net) = model(features);
+    let dir = tempfile::tempdir().unwrap();
+    save(dir.path(), &cfg, &weights_bytes(&net).unwrap(), 3).unwrap();
+    (dir, Localizer::from_parts(cfg, net).unwrap())
+}
+
+/// A 50 Hz trace of `n` samples with a varying field.
+pub fn trace(n: usize) -> Trace {
+    Trace {
+        meta: TraceMeta {
+            building: "t".into(),
+            trial: "1".into(),
+            ..Default::default()
+        },
+        rate_hz: 50.0,
+        t_s: (0..n).map(|i| i as f64 / 50.0).collect(),
+        mag_ut: (0..n)
+            .map(|i| [20.0, 5.0 * (i as f64 * 0.1).sin(), -45.0].into())
+            .collect(),
+        acc_ms2: vec![[0.0, 0.0, 9.81].into(); n],
+        gyro_rads: None,
+        pos_m: Some((0..n).map(|i| [i as f64 * 0.02, 1.0]).collect()),
+        z_m: None,
+        world_from_device: None,
+    }
 }

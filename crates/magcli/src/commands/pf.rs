@@ -193,9 +193,9 @@ fn draw_traces(
                     .map_or("never".into(), |s| format!("{s:.0} s"))
             ),
             floor_image: plan.as_ref(),
-            extent_m: pfplot::extent(floor_wh, &floor.walkable, &t.pos_m),
+            extent_m: pfplot::extent(floor_wh, &floor.walkable, t.truth("the figure")?),
             walkable: &floor.walkable,
-            truth: &t.pos_m,
+            truth: t.truth("the figure")?,
             online: &l.output.online_m,
             smoothed: &l.output.smoothed_m,
             clouds: &l.output.snapshots,
@@ -294,12 +294,16 @@ fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -
         let est = loc.locate_estimates(t, stride)?;
         let mut f = Vec::with_capacity(est.len());
         let mut k = 0usize;
-        for (ts, e) in est {
+        for fix in est {
+            let (ts, e) = (
+                fix.t_s,
+                fix.estimate().expect("locate_estimates gives covariances"),
+            );
             // The truth at the window's last sample (times come from `t.t_s`).
             while k + 1 < t.t_s.len() && t.t_s[k] < ts {
                 k += 1;
             }
-            let p = t.pos_m[k];
+            let p = t.truth("scoring the window fixes")?[k];
             sum += magcore::geometry::distance(e.pos, p);
             n += 1;
             f.push(WindowFix {
@@ -338,7 +342,7 @@ fn write_positions(
         for (((ts, q), o), m) in t
             .t_s
             .iter()
-            .zip(&t.pos_m)
+            .zip(t.pos_m.iter().flatten())
             .zip(&l.output.online_m)
             .zip(&l.output.smoothed_m)
         {

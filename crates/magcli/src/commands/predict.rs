@@ -32,12 +32,15 @@ pub fn run(a: &PredictArgs) -> Result<()> {
         for (t, p) in pos {
             // The truth at the window's last sample, on the trace's uniform clock.
             let i = ((t * trace.rate_hz).round() as usize).min(trace.len().saturating_sub(1));
-            let tr = trace.pos_m[i];
-            let e = magcore::geometry::distance(p, tr);
-            out.push_str(&format!(
-                "{id},{t:.3},{:.3},{:.3},{:.3},{:.3},{e:.3}\n",
-                p[0], p[1], tr[0], tr[1]
-            ));
+            // A recording without ground truth leaves the truth and error cells empty.
+            let truth = match trace.pos_m.as_deref().and_then(|v| v.get(i)) {
+                Some(&tr) => {
+                    let e = magcore::geometry::distance(p, tr);
+                    format!("{:.3},{:.3},{e:.3}", tr[0], tr[1])
+                }
+                None => ",,".to_string(),
+            };
+            out.push_str(&format!("{id},{t:.3},{:.3},{:.3},{truth}\n", p[0], p[1]));
             n += 1;
         }
     }
@@ -101,8 +104,10 @@ fn stream(loc: &Localizer, a: &PredictArgs) -> Result<()> {
         })?;
         busy += t0.elapsed().as_secs_f64();
         samples += 1;
-        if let Some((t, p)) = r {
-            writeln!(w, "{t:.3},{:.3},{:.3}", p[0], p[1])?;
+        for f in r {
+            writeln!(w, "{:.3},{:.3},{:.3}", f.t_s, f.pos_m[0], f.pos_m[1])?;
+        }
+        if !r.is_empty() {
             w.flush()?;
         }
     }

@@ -27,7 +27,7 @@ pub fn run(a: &SynthArgs) -> Result<()> {
     let map = a.out.join("map.png");
     crate::plot::building_map(&data, &map).with_context(|| format!("drawing {}", map.display()))?;
     let minutes: f64 = data.traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
-    let metres: f64 = data.traces.iter().map(|t| t.distance_m()).sum();
+    let metres: f64 = data.traces.iter().filter_map(|t| t.distance_m()).sum();
     println!(
         "{}: {} walks, {:.1} minutes, {:.0} m, seed {seed}, generated in {gen_s:.2} s -> {}",
         a.preset,

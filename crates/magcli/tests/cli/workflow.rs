@@ -242,6 +242,55 @@ fn predict_writes_positions_with_truth() {
 }
 
 #[test]
+fn predict_localizes_a_csv_recording_without_ground_truth_and_eval_refuses_it() {
+    let run = tiny_run();
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("live.csv");
+    let mut text = String::from("t,mx,my,mz,ax,ay,az\n");
+    for i in 0..600 {
+        let t = i as f64 / 50.0;
+        text.push_str(&format!(
+            "{t},{},{},-45,0.1,0.2,9.8\n",
+            20.0 + (t * 2.0).sin(),
+            3.0 + (t * 0.7).cos()
+        ));
+    }
+    std::fs::write(&data, text).unwrap();
+    let out = dir.path().join("pos.csv");
+    magcli()
+        .args(["predict", "--model"])
+        .arg(run)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("trace,t_s,x,y,x_true,y_true,error_m"));
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() > 5, "{text}");
+    for r in rows {
+        let f: Vec<&str> = r.split(',').collect();
+        assert_eq!(f.len(), 7, "{r}");
+        assert!(
+            f[2].parse::<f64>().is_ok() && f[3].parse::<f64>().is_ok(),
+            "{r}"
+        );
+        assert_eq!(&f[4..], ["", "", ""], "no truth, no error: {r}");
+    }
+    magcli()
+        .args(["eval", "--model"])
+        .arg(run)
+        .arg("--data")
+        .arg(&data)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("no ground-truth positions"));
+}
+
+#[test]
 fn predict_stream_answers_as_samples_arrive() {
     let run = tiny_run();
     let mut input = String::from("t,mx,my,mz,ax,ay,az\n");

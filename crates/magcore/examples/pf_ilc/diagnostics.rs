@@ -35,8 +35,17 @@ pub(super) fn map_residuals(traces: &[Trace], prepared: &[Prepared], split: &Spl
     let (mut r2, mut r2_cov, mut n_all, mut n_cov) = ([0.0; 2], [0.0; 2], 0usize, 0usize);
     for &i in &split.test {
         let t = &traces[i];
-        let covered = floor.covered(&t.pos_m);
-        for ((p, f), &covered) in t.pos_m.iter().zip(&prepared[i].feats).zip(&covered) {
+        let Some(truth) = t.pos_m.as_deref() else {
+            continue;
+        };
+        let covered = floor.covered(truth);
+        for ((p, f), &covered) in t
+            .pos_m
+            .iter()
+            .flatten()
+            .zip(&prepared[i].feats)
+            .zip(&covered)
+        {
             for c in 0..2 {
                 let (m, _) = map.predict(p[0], p[1], c);
                 r2[c] += (f[c] - m).powi(2);
@@ -113,7 +122,7 @@ pub(super) fn vector_residuals(
         let rows = map_frame_field(world, off);
         let rows_cal = map_frame_field(world, other);
         let mut tb = [0.0; 3];
-        for (k, p) in t.pos_m.iter().enumerate() {
+        for (k, p) in t.pos_m.iter().flatten().enumerate() {
             let mut pred = [0.0; 3];
             for c in 0..3 {
                 let (m, v) = gp.map.predict(p[0], p[1], c);
@@ -167,6 +176,7 @@ fn dense_residuals(
     let hd = magcore::positioning::pdr::headings(pdr_cfg, t)?;
     Ok(t.pos_m
         .iter()
+        .flatten()
         .zip(feats)
         .zip(&hd)
         .filter(|((p, _), _)| map.weight_at(p[0], p[1]) > 10.0)
@@ -296,8 +306,15 @@ pub(super) fn dead_reckoning(
                 oracle.map_or(cal.length_scale, |o| o.2 / o.3.max(1e-9)),
             ),
         ] {
-            let est = dead_reckon(t, &steps, t.pos_m[0], off, scale);
-            pool.add(&trajectory_metrics(&t.t_s, &est, &t.pos_m, None, 5.0, 5.0)?);
+            let est = dead_reckon(t, &steps, t.truth("the diagnostics")?[0], off, scale);
+            pool.add(&trajectory_metrics(
+                &t.t_s,
+                &est,
+                t.truth("the diagnostics")?,
+                None,
+                5.0,
+                5.0,
+            )?);
         }
     }
     println!(
@@ -321,12 +338,15 @@ pub(super) fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: 
     let mut pts: Vec<(usize, [f64; 2], f64, f64)> = Vec::new();
     let mut near_time = [(0.0, 0usize); 3]; // cross-trace pairs < 1 m: same hour, same day, other days
     for (ti, (t, p)) in traces.iter().zip(prepared).enumerate() {
+        let Some(truth) = t.pos_m.as_deref() else {
+            continue;
+        };
         let h =
             magcore::positioning::pdr::headings(pdr_cfg, t).unwrap_or_else(|_| vec![0.0; t.len()]);
         for i in (0..t.len()).step_by(5) {
-            pts.push((ti, t.pos_m[i], h[i], p.feats[i][0]));
+            pts.push((ti, truth[i], h[i], p.feats[i][0]));
             for j in (i + 5..t.len().min(i + 200)).step_by(5) {
-                let d = magcore::geometry::distance(t.pos_m[i], t.pos_m[j]);
+                let d = magcore::geometry::distance(truth[i], truth[j]);
                 if let Some(b) = bin(d) {
                     within[b].0 += 0.5 * (p.feats[i][0] - p.feats[j][0]).powi(2);
                     within[b].1 += 1;
@@ -422,23 +442,24 @@ pub(super) fn time_shift_scan(
         "map residual (dense test samples) Mn/Mg µT rms vs ground-truth time shift δ:",
     );
     for delta in [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0] {
-        let shifted = |t: &Trace| -> Vec<[f64; 2]> {
+        let shifted = |t: &Trace| -> magcore::Result<Vec<[f64; 2]>> {
             let k = (delta * t.rate_hz) as isize;
             let n = t.len() as isize;
-            (0..n)
-                .map(|i| t.pos_m[(i + k).clamp(0, n - 1) as usize])
-                .collect()
+            let truth = t.truth("the diagnostics")?;
+            Ok((0..n)
+                .map(|i| truth[(i + k).clamp(0, n - 1) as usize])
+                .collect())
         };
         let mut pos = Vec::new();
         let mut vals = Vec::new();
         for &i in &split.train {
-            pos.extend(shifted(&traces[i]));
+            pos.extend(shifted(&traces[i])?);
             vals.extend(prepared[i].feats.iter().cloned());
         }
         let map = MagMap::build(&MagMapConfig::default(), &pos, &vals, 2)?;
         let (mut r, mut n) = ([0.0; 2], 0usize);
         for &i in &split.test {
-            for (p, f) in shifted(&traces[i]).iter().zip(&prepared[i].feats) {
+            for (p, f) in shifted(&traces[i])?.iter().zip(&prepared[i].feats) {
                 if map.weight_at(p[0], p[1]) > 10.0 {
                     for c in 0..2 {
                         r[c] += (f[c] - map.predict(p[0], p[1], c).0).powi(2);

@@ -235,7 +235,7 @@ mod tests {
             },
             rate_hz: fs,
             mag_ut: vec![Vector3::new(0.0, 20.0, -49.0); n],
-            pos_m: vec![[0.0, 0.0]; n],
+            pos_m: Some(vec![[0.0, 0.0]; n]),
             t_s,
             acc_ms2: acc,
             gyro_rads: Some(gyro),

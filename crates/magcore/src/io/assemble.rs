@@ -45,8 +45,8 @@ pub(crate) struct Streams<'a> {
     pub acc_ms2: Stream<'a, Vector3<f64>>,
     /// Gyroscope, rad/s, when recorded.
     pub gyro_rads: Option<Stream<'a, Vector3<f64>>>,
-    /// Ground-truth position (x, y), metres.
-    pub pos_m: Stream<'a, [f64; 2]>,
+    /// Ground-truth position (x, y), metres, when the source has it.
+    pub pos_m: Option<Stream<'a, [f64; 2]>>,
     /// Ground-truth height, metres, when recorded.
     pub z_m: Option<Stream<'a, f64>>,
     /// Attitude, world from device, when recorded.
@@ -114,7 +114,7 @@ pub(crate) fn assemble(
             mag_ut: interp_vec3(streams.mag_ut.t_s, streams.mag_ut.values, g),
             acc_ms2: interp_vec3(streams.acc_ms2.t_s, streams.acc_ms2.values, g),
             gyro_rads: streams.gyro_rads.map(|s| interp_vec3(s.t_s, s.values, g)),
-            pos_m: interp_xy(streams.pos_m.t_s, streams.pos_m.values, g),
+            pos_m: streams.pos_m.map(|s| interp_xy(s.t_s, s.values, g)),
             z_m: streams.z_m.map(|s| interp_scalar(s.t_s, s.values, g)),
             world_from_device: streams
                 .world_from_device
@@ -177,7 +177,7 @@ mod tests {
             mag_ut: Stream::new(&t, &v),
             acc_ms2: Stream::new(&t, &a),
             gyro_rads: None,
-            pos_m: Stream::new(&t, &p),
+            pos_m: Some(Stream::new(&t, &p)),
             z_m: None,
             world_from_device: None,
         };
@@ -201,6 +201,6 @@ mod tests {
         assert_eq!(two[1].meta.gt_span_s, None);
         assert_eq!(two[1].meta.t0_unix_s, Some(102.0));
         assert_eq!(two[1].t_s, [0.0, 0.5]);
-        assert_eq!(two[1].pos_m[1], [2.5, 0.0]);
+        assert_eq!(two[1].pos_m.as_ref().unwrap()[1], [2.5, 0.0]);
     }
 }

@@ -3,9 +3,11 @@
 //! Format:
 //! - UTF-8 text, comma-separated, LF or CRLF. Empty lines and lines starting with `#` are
 //!   skipped; a leading byte-order mark (spreadsheet exports) is skipped and counted.
-//! - The first other line is the header: `t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y`. Names are
+//! - The first other line is the header: `t,mx,my,mz,ax,ay,az[,gx,gy,gz][,x,y]`. Names are
 //!   case-insensitive and may come in any order; `gx,gy,gz` are optional (all three or
-//!   none); any other name is an error.
+//!   none), and so are the ground-truth positions `x,y` (both or none: a recording without
+//!   them is localized but not trained or scored on, [`Trace::truth`]); any other name is an
+//!   error.
 //! - Units: `t` seconds (any origin, increasing), `m*` µT, `a*` m/s² (specific force,
 //!   gravity included: +9.81 on the up axis at rest), `g*` rad/s, `x,y` metres. Sensor axes
 //!   are the device's (Android: x right, y up the screen, z out of the screen).
@@ -50,8 +52,11 @@ use crate::trace::{DatasetKind, Trace, TraceMeta};
 /// Units of the CSV format.
 pub const UNITS: &str = "time=s accel=m/s2 gyro=rad/s mag=uT pos=m";
 
-const REQUIRED: [&str; 9] = ["t", "mx", "my", "mz", "ax", "ay", "az", "x", "y"];
+const REQUIRED: [&str; 7] = ["t", "mx", "my", "mz", "ax", "ay", "az"];
+const POSITION: [&str; 2] = ["x", "y"];
 const GYRO: [&str; 3] = ["gx", "gy", "gz"];
+/// The header of the format, for messages.
+const HEADER_FORM: &str = "t,mx,my,mz,ax,ay,az[,gx,gy,gz][,x,y]";
 
 /// Largest plausible magnitude of a column's values (see the module doc) and its unit.
 fn bound(name: &str) -> (f64, &'static str) {
@@ -110,12 +115,14 @@ fn skip_byte_order_mark<'a>(text: &'a str, path: &Path, report: &mut ReadReport)
     }
 }
 
-/// The header line: column names and where each of `REQUIRED` then `GYRO` stands.
+/// The header line: column names and where each of `REQUIRED`, `POSITION` then `GYRO`
+/// stands.
 struct Header {
     names: Vec<String>,
-    /// Column of `REQUIRED[k]` at `k`, then of `GYRO[k]` at `REQUIRED.len() + k`.
+    /// Column of `REQUIRED[k]` at `k`, of `POSITION[k]` at 7 + k, of `GYRO[k]` at 9 + k.
     idx: [usize; 12],
     has_gyro: bool,
+    has_pos: bool,
 }
 
 impl Header {
@@ -126,11 +133,11 @@ impl Header {
             .map(|s| s.trim().to_ascii_lowercase())
             .collect();
         for (c, n) in names.iter().enumerate() {
-            if !REQUIRED.contains(&n.as_str()) && !GYRO.contains(&n.as_str()) {
-                let expected = format!(
-                    "a header of t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y (column {} is unknown)",
-                    c + 1
-                );
+            let known = [&REQUIRED[..], &POSITION, &GYRO]
+                .iter()
+                .any(|k| k.contains(&n.as_str()));
+            if !known {
+                let expected = format!("a header of {HEADER_FORM} (column {} is unknown)", c + 1);
                 return Err(Error::parse(path, line_no, expected, line));
             }
             if names[..c].contains(n) {
@@ -139,7 +146,7 @@ impl Header {
             }
         }
         let mut idx = [0usize; 12];
-        for (k, want) in REQUIRED.iter().chain(GYRO.iter()).enumerate() {
+        for (k, want) in REQUIRED.iter().chain(&POSITION).chain(&GYRO).enumerate() {
             match names.iter().position(|n| n == want) {
                 Some(p) => idx[k] = p,
                 None if k < REQUIRED.len() => {
@@ -149,17 +156,24 @@ impl Header {
                 None => {}
             }
         }
-        let n_gyro = GYRO
-            .iter()
-            .filter(|g| names.iter().any(|n| n == *g))
-            .count();
+        let count = |group: &[&str]| {
+            group
+                .iter()
+                .filter(|g| names.iter().any(|n| n == *g))
+                .count()
+        };
+        let (n_gyro, n_pos) = (count(&GYRO), count(&POSITION));
         if n_gyro != 0 && n_gyro != 3 {
             return Err(Error::parse(path, line_no, "all of gx,gy,gz or none", line));
+        }
+        if n_pos == 1 {
+            return Err(Error::parse(path, line_no, "both of x,y or neither", line));
         }
         Ok(Header {
             names,
             idx,
             has_gyro: n_gyro == 3,
+            has_pos: n_pos == 2,
         })
     }
 
@@ -203,8 +217,10 @@ struct Rows {
     acc_ms2: Vec<Vector3<f64>>,
     /// Empty without gyroscope columns.
     gyro_rads: Vec<Vector3<f64>>,
+    /// Empty without position columns.
     pos_m: Vec<[f64; 2]>,
     has_gyro: bool,
+    has_pos: bool,
     /// Rows left out for a non-increasing time.
     dropped: usize,
 }
@@ -223,7 +239,7 @@ impl Rows {
             }
             let Some(h) = &header else {
                 let h = Header::parse(line, line_no, path)?;
-                rows.has_gyro = h.has_gyro;
+                (rows.has_gyro, rows.has_pos) = (h.has_gyro, h.has_pos);
                 header = Some(h);
                 continue;
             };
@@ -231,10 +247,7 @@ impl Rows {
             rows.push(&row, h);
         }
         if header.is_none() {
-            return Err(Error::data(
-                path,
-                "no header line t,mx,my,mz,ax,ay,az[,gx,gy,gz],x,y",
-            ));
+            return Err(Error::data(path, format!("no header line {HEADER_FORM}")));
         }
         Ok(rows)
     }
@@ -249,7 +262,9 @@ impl Rows {
         self.t_s.push(v(0));
         self.mag_ut.push(Vector3::new(v(1), v(2), v(3)));
         self.acc_ms2.push(Vector3::new(v(4), v(5), v(6)));
-        self.pos_m.push([v(7), v(8)]);
+        if h.has_pos {
+            self.pos_m.push([v(7), v(8)]);
+        }
         if h.has_gyro {
             self.gyro_rads.push(Vector3::new(v(9), v(10), v(11)));
         }
@@ -316,7 +331,7 @@ impl Rows {
             gyro_rads: self
                 .has_gyro
                 .then(|| Stream::new(&self.t_s, &self.gyro_rads)),
-            pos_m: Stream::new(&self.t_s, &self.pos_m),
+            pos_m: self.has_pos.then(|| Stream::new(&self.t_s, &self.pos_m)),
             z_m: None,
             world_from_device: None,
         };
@@ -386,7 +401,7 @@ mod tests {
         assert_eq!(t.meta.building, "site");
         assert_relative_eq!(t.mag_ut[1].x, 21.6, epsilon = 1e-9);
         assert_relative_eq!(t.gyro_rads.as_ref().unwrap()[2].z, 0.211, epsilon = 1e-9);
-        assert_relative_eq!(t.pos_m[2][1], -4.19, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m.as_ref().unwrap()[2][1], -4.19, epsilon = 1e-9);
     }
 
     #[test]
@@ -404,7 +419,7 @@ mod tests {
         .unwrap();
         let t = &ds.traces[0];
         assert!(t.gyro_rads.is_none());
-        assert_relative_eq!(t.pos_m[25][0], 3.0, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m.as_ref().unwrap()[25][0], 3.0, epsilon = 1e-9);
         assert_relative_eq!(t.mag_ut[25].x, 21.0, epsilon = 1e-9);
     }
 
@@ -427,11 +442,30 @@ mod tests {
     }
 
     #[test]
+    fn a_recording_without_positions_reads_without_ground_truth() {
+        let text = "t,mx,my,mz,ax,ay,az\n0,20,0,-40,0,0,9.8\n0.02,21,0,-40,0,0,9.8\n0.04,21,1,-40,0,0,9.8\n";
+        let ds = parse_str(text, "live.csv".as_ref(), &ReadOptions::default()).unwrap();
+        let t = &ds.traces[0];
+        assert_eq!((t.len(), t.has_truth()), (3, false));
+        t.validate().unwrap();
+        let e = t.truth("evaluation").unwrap_err().to_string();
+        assert!(
+            e.contains("live.csv") && e.contains("no ground-truth positions"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn header_problems_are_errors() {
         parse_err(
             "t,mx,my,mz,ax,ay,az,x\n",
             "h.csv",
-            &["h.csv:1:", "column y"],
+            &["h.csv:1:", "both of x,y or neither"],
+        );
+        parse_err(
+            "t,mx,my,mz,ax,ay,x,y\n",
+            "h.csv",
+            &["h.csv:1:", "column az"],
         );
         parse_err(
             "t,mx,my,mz,ax,ay,az,x,y,speed\n",

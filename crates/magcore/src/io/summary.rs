@@ -73,7 +73,7 @@ fn minutes(t: &Trace) -> f64 {
 }
 
 fn metres(t: &Trace) -> f64 {
-    t.meta.gt_path_m.unwrap_or_else(|| t.distance_m())
+    t.meta.gt_path_m.or_else(|| t.distance_m()).unwrap_or(0.0)
 }
 
 fn rate(t: &Trace) -> f64 {
@@ -87,7 +87,7 @@ fn rate(t: &Trace) -> f64 {
 /// use magcore::io::summarize;
 /// let meta = TraceMeta { building: "b".into(), gt_span_s: Some(120.0), gt_path_m: Some(80.0), ..Default::default() };
 /// let t = Trace { meta, rate_hz: 50.0, t_s: vec![0.0, 0.02], mag_ut: vec![Default::default(); 2],
-///     acc_ms2: vec![Default::default(); 2], gyro_rads: None, pos_m: vec![[0.0, 0.0]; 2], z_m: None,
+///     acc_ms2: vec![Default::default(); 2], gyro_rads: None, pos_m: Some(vec![[0.0, 0.0]; 2]), z_m: None,
 ///     world_from_device: None };
 /// let s = summarize(&[t.clone(), t]);
 /// assert_eq!((s.traces, s.samples), (2, 4));
@@ -178,7 +178,7 @@ mod tests {
             mag_ut: vec![Vector3::zeros(); n],
             acc_ms2: vec![Vector3::zeros(); n],
             gyro_rads: None,
-            pos_m: (0..n).map(|k| [k as f64 * 0.02, 0.0]).collect(),
+            pos_m: Some((0..n).map(|k| [k as f64 * 0.02, 0.0]).collect()),
             z_m: None,
             world_from_device: None,
         }

@@ -289,7 +289,7 @@ impl MagMap {
         let mut vals = Vec::new();
         for (t, up) in traces.iter().zip(ups) {
             let f = map_features(t, up)?;
-            pos.extend_from_slice(&t.pos_m);
+            pos.extend_from_slice(t.truth("the magnetic map")?);
             vals.extend(f.into_iter().map(|x| x.to_vec()));
         }
         MagMap::build(cfg, &pos, &vals, 2)

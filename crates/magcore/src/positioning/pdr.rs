@@ -363,8 +363,9 @@ pub struct HeadingCalibration {
 pub fn trace_offset(steps: &[Step], trace: &Trace) -> Option<(f64, f64, f64, f64)> {
     let (mut c, mut s, mut w, mut gt, mut pdr) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for st in steps {
-        let a = trace.pos_m.get(st.start_index)?;
-        let b = trace.pos_m.get(st.index)?;
+        let truth = trace.pos_m.as_deref()?;
+        let a = truth.get(st.start_index)?;
+        let b = truth.get(st.index)?;
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let d = crate::geometry::distance(*b, *a);
         gt += d;
@@ -443,12 +444,12 @@ mod tests {
                 assert!((1.7..2.05).contains(&cadence), "cadence {cadence}");
                 let pdr: f64 = steps.iter().map(|s| s.length_m).sum();
                 assert!(
-                    (pdr / t.distance_m() - 1.0).abs() < 0.4,
-                    "{pdr} {}",
+                    (pdr / t.distance_m().unwrap() - 1.0).abs() < 0.4,
+                    "{pdr} {:?}",
                     t.distance_m()
                 );
                 pdr_sum += pdr;
-                truth_sum += t.distance_m();
+                truth_sum += t.distance_m().unwrap();
             }
             let r = pdr_sum / truth_sum;
             assert!((r - 1.0).abs() < 0.1, "ideal {ideal}: ratio {r}");
@@ -465,7 +466,7 @@ mod tests {
         for t in walks(false, 6, 22) {
             let steps = detect_steps(&cfg, &t).unwrap();
             pdr += steps.iter().map(|s| s.length_m).sum::<f64>() * cal.length_scale;
-            truth += t.distance_m();
+            truth += t.distance_m().unwrap();
         }
         assert!((pdr / truth - 1.0).abs() < 0.1, "{pdr} vs {truth}");
         // Simulator attitude is in the building frame: offset near zero.

@@ -68,7 +68,7 @@ mod tests {
             mag_ut: vec![q.inverse_transform_vector(&world); 5],
             acc_ms2: vec![Vector3::z() * 9.81; 5],
             gyro_rads: None,
-            pos_m: vec![[0.0, 0.0]; 5],
+            pos_m: Some(vec![[0.0, 0.0]; 5]),
             z_m: None,
             world_from_device: Some(vec![q; 5]),
         };

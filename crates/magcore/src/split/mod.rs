@@ -412,7 +412,7 @@ mod tests {
                 mag_ut: Vec::new(),
                 acc_ms2: Vec::new(),
                 gyro_rads: None,
-                pos_m: Vec::new(),
+                pos_m: Some(Vec::new()),
                 z_m: None,
                 world_from_device: None,
             })

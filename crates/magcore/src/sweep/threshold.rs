@@ -146,8 +146,7 @@ fn bracket(raw: &[&Row], inv: &[&Row]) -> [Option<f64>; 2] {
         .iter()
         .copied()
         .filter(|&s| above.is_none_or(|a| s < a))
-        .filter(|&s| side(s) == Some(std::cmp::Ordering::Less))
-        .last();
+        .rfind(|&s| side(s) == Some(std::cmp::Ordering::Less));
     [below, above]
 }
 

@@ -287,7 +287,7 @@ mod tests {
             let mut closest = f64::INFINITY;
             for tr in &data.traces {
                 let z = tr.z_m.as_ref().unwrap();
-                for (xy, z) in tr.pos_m.iter().zip(z) {
+                for (xy, z) in tr.pos_m.iter().flatten().zip(z) {
                     let q = nalgebra::Vector3::new(xy[0], xy[1], *z);
                     closest = closest.min(data.field.min_dipole_distance(q));
                 }

@@ -199,9 +199,10 @@ fn angles(q: &UnitQuaternion<f64>, walk_dir: f64) -> [f64; 4] {
 /// walking straight; `None` without a true attitude or with too few such samples.
 fn trial_angles(t: &Trace) -> Option<([f64; 4], [f64; 4])> {
     let q = t.world_from_device.as_ref()?;
+    let pos = t.pos_m.as_deref()?;
     let half = (0.5 * t.rate_hz).round().max(1.0) as usize;
     let dir_at = |k: usize| {
-        let (a, b) = (t.pos_m[k - half], t.pos_m[k + half]);
+        let (a, b) = (pos[k - half], pos[k + half]);
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         (dy.atan2(dx), dx.hypot(dy) / (2.0 * half as f64 / t.rate_hz))
     };

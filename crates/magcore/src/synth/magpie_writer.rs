@@ -18,13 +18,14 @@ pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     for (n, tr) in data.traces.iter().enumerate() {
         let len = tr.len();
+        let pos = tr.truth("a MagPIE ground-truth file")?;
         let (mut acc, mut gyro, mut mag, mut gt) = (
             String::with_capacity(len * 40),
             String::with_capacity(len * 40),
             String::with_capacity(len * 40),
             String::with_capacity(len * 80),
         );
-        for k in 0..len {
+        for (k, &p) in pos.iter().enumerate().take(len) {
             let t = tr.t_s[k];
             let a = tr.acc_ms2[k];
             let m = tr.mag_ut[k];
@@ -34,7 +35,6 @@ pub fn write_magpie(data: &SynthData, out: &Path) -> Result<()> {
             if let Some(g) = tr.gyro_rads.as_ref().and_then(|g| g.get(k)) {
                 let _ = writeln!(gyro, "{t:.6} {:.6} {:.6} {:.6}", g.x, g.y, g.z);
             }
-            let p = tr.pos_m[k];
             let z = tr
                 .z_m
                 .as_ref()
@@ -159,7 +159,10 @@ mod tests {
                     ),
                     "gyro {k}"
                 );
-                let (p, q) = (got.pos_m[k], orig.pos_m[k]);
+                let (p, q) = (
+                    got.pos_m.as_ref().unwrap()[k],
+                    orig.pos_m.as_ref().unwrap()[k],
+                );
                 assert!(
                     (p[0] - q[0]).abs() < 2e-6 && (p[1] - q[1]).abs() < 2e-6,
                     "pos {k}"

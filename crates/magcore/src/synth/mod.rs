@@ -369,7 +369,7 @@ fn record(world: &World, walker: &Walker, truth: &WalkTruth, rng: &mut SimRng) -
         mag_ut: mag,
         acc_ms2: acc,
         gyro_rads: Some(gyro),
-        pos_m: truth.pos_m.iter().map(|p| [p.x, p.y]).collect(),
+        pos_m: Some(truth.pos_m.iter().map(|p| [p.x, p.y]).collect()),
         z_m: Some(truth.pos_m.iter().map(|p| p.z).collect()),
         world_from_device: Some(truth.world_from_device.clone()),
     };

@@ -18,7 +18,13 @@ fn along_track(data: &SynthData) -> AlongTrack {
     for tr in &data.traces {
         let z = tr.z_m.as_ref().unwrap();
         let pos: Vec<Vector3<f64>> = (0..tr.len())
-            .map(|k| Vector3::new(tr.pos_m[k][0], tr.pos_m[k][1], z[k]))
+            .map(|k| {
+                Vector3::new(
+                    tr.pos_m.as_ref().unwrap()[k][0],
+                    tr.pos_m.as_ref().unwrap()[k][1],
+                    z[k],
+                )
+            })
             .collect();
         // Stride-2 Catmull-Rom is within 0.01 µT of the exact field (tested below).
         let mags: Vec<f64> = field_along(&data.field, &pos, Some(0), 2)
@@ -27,8 +33,8 @@ fn along_track(data: &SynthData) -> AlongTrack {
             .collect();
         let mut d = vec![0.0];
         for k in 1..tr.len() {
-            let dd =
-                (tr.pos_m[k][0] - tr.pos_m[k - 1][0]).hypot(tr.pos_m[k][1] - tr.pos_m[k - 1][1]);
+            let dd = (tr.pos_m.as_ref().unwrap()[k][0] - tr.pos_m.as_ref().unwrap()[k - 1][0])
+                .hypot(tr.pos_m.as_ref().unwrap()[k][1] - tr.pos_m.as_ref().unwrap()[k - 1][1]);
             d.push(d[k - 1] + dd);
         }
         // Resample on a uniform distance grid.
@@ -67,7 +73,7 @@ fn along_track(data: &SynthData) -> AlongTrack {
             break;
         }
     }
-    let metres = data.traces.iter().map(|t| t.distance_m()).sum();
+    let metres = data.traces.iter().filter_map(|t| t.distance_m()).sum();
     let minutes = data.traces.iter().map(|t| t.duration_s()).sum::<f64>() / 60.0;
     AlongTrack {
         mean,
@@ -113,7 +119,7 @@ fn check_preset(p: Preset) {
     );
     for tr in &data.traces {
         let z = tr.z_m.as_ref().unwrap();
-        for (k, xy) in tr.pos_m.iter().enumerate() {
+        for (k, xy) in tr.pos_m.iter().flatten().enumerate() {
             assert!(
                 data.building.contains(*xy),
                 "{} walk {}: {xy:?} outside the corridors",
@@ -171,7 +177,7 @@ fn live_loads_move_between_sessions_and_keep_their_distance() {
     for tr in &data.traces {
         assert_eq!(tr.meta.live_loads, Some(true));
         let z = tr.z_m.as_ref().unwrap();
-        for (k, xy) in tr.pos_m.iter().enumerate() {
+        for (k, xy) in tr.pos_m.iter().flatten().enumerate() {
             assert!(
                 data.field
                     .min_dipole_distance(Vector3::new(xy[0], xy[1], z[k]))
@@ -222,7 +228,13 @@ fn interpolated_field_matches_the_exact_field_along_a_walk() {
     let tr = &data.traces[0];
     let z = tr.z_m.as_ref().unwrap();
     let pos: Vec<Vector3<f64>> = (0..tr.len())
-        .map(|k| Vector3::new(tr.pos_m[k][0], tr.pos_m[k][1], z[k]))
+        .map(|k| {
+            Vector3::new(
+                tr.pos_m.as_ref().unwrap()[k][0],
+                tr.pos_m.as_ref().unwrap()[k][1],
+                z[k],
+            )
+        })
         .collect();
     let exact = field_along(&data.field, &pos, Some(0), 1);
     let interp = field_along(&data.field, &pos, Some(0), 2);
@@ -247,9 +259,11 @@ fn ideal_magnetometer_is_the_field_rotated_into_the_device() {
         tr.world_from_device.as_ref().unwrap(),
     );
     for k in (0..tr.len()).step_by(37) {
-        let b = data
-            .field
-            .b_ut(Vector3::new(tr.pos_m[k][0], tr.pos_m[k][1], z[k]));
+        let b = data.field.b_ut(Vector3::new(
+            tr.pos_m.as_ref().unwrap()[k][0],
+            tr.pos_m.as_ref().unwrap()[k][1],
+            z[k],
+        ));
         assert!((q[k] * tr.mag_ut[k] - b).norm() < 1e-9);
     }
 }
@@ -381,7 +395,10 @@ fn survey_walks_every_path_both_ways_in_several_trials() {
         assert_eq!(fwd.len(), rev.len());
         assert!(fwd.len() >= survey_of(&cfg).min_trials);
         // The reverse walk ends where the forward walk started (within the corridor).
-        let (start, end) = (fwd[0].pos_m[0], *rev[0].pos_m.last().unwrap());
+        let (start, end) = (
+            fwd[0].pos_m.as_ref().unwrap()[0],
+            *rev[0].pos_m.as_ref().unwrap().last().unwrap(),
+        );
         let width = data.building.min_width_m();
         assert!(
             (start[0] - end[0]).hypot(start[1] - end[1]) < width,
@@ -389,14 +406,14 @@ fn survey_walks_every_path_both_ways_in_several_trials() {
         );
         // Every trial of one path and direction walks the same way: the start points agree.
         for tr in fwd.iter() {
-            let p = tr.pos_m[0];
+            let p = tr.pos_m.as_ref().unwrap()[0];
             assert!((p[0] - start[0]).hypot(p[1] - start[1]) < width);
         }
     }
     for tr in &data.traces {
         tr.validate().unwrap();
         let z = tr.z_m.as_ref().unwrap();
-        for (k, xy) in tr.pos_m.iter().enumerate() {
+        for (k, xy) in tr.pos_m.iter().flatten().enumerate() {
             assert!(data.building.contains(*xy), "{}: {xy:?}", tr.meta.trial);
             let r = data
                 .field
@@ -413,7 +430,11 @@ fn hard_iron(data: &SynthData, tr: &Trace) -> Vector3<f64> {
     let z = tr.z_m.as_ref().unwrap();
     let mut sum = Vector3::zeros();
     for k in 0..tr.len() {
-        let p = Vector3::new(tr.pos_m[k][0], tr.pos_m[k][1], z[k]);
+        let p = Vector3::new(
+            tr.pos_m.as_ref().unwrap()[k][0],
+            tr.pos_m.as_ref().unwrap()[k][1],
+            z[k],
+        );
         sum += tr.mag_ut[k] - q[k].inverse_transform_vector(&data.field.b_ut(p));
     }
     sum / tr.len() as f64

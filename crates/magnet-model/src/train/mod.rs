@@ -56,7 +56,7 @@ pub use schedule::{LrState, Schedule};
 ///         mag_ut: (0..n).map(|i| [20.0 + x0, (i as f64 * 0.05).sin(), -45.0].into()).collect(),
 ///         acc_ms2: vec![[0.0, 0.0, 9.81].into(); n],
 ///         gyro_rads: None,
-///         pos_m: (0..n).map(|i| [x0, i as f64 * 0.02]).collect(),
+///         pos_m: Some((0..n).map(|i| [x0, i as f64 * 0.02]).collect()),
 ///         z_m: None,
 ///         world_from_device: None,
 ///     }
@@ -152,12 +152,20 @@ fn train(
     let pick = |idx: &[usize], what: &str| -> Result<Vec<Prepared>> {
         idx.iter()
             .map(|&i| {
-                data.get(i).cloned().ok_or_else(|| {
+                let p = data.get(i).ok_or_else(|| {
                     ModelError::Input(format!(
                         "split.{what} names trace {i}, but there are {} traces",
                         data.len()
                     ))
-                })
+                })?;
+                if p.pos_m.is_none() {
+                    return Err(ModelError::Input(format!(
+                        "{}: the recording has no ground-truth positions (x, y), which \
+                         training needs (split.{what})",
+                        p.id
+                    )));
+                }
+                Ok(p.clone())
             })
             .collect()
     };
@@ -512,7 +520,7 @@ mod tests {
                         .map(|i| [0.3 * (i as f64 * 0.3).sin(), 0.0, 9.81].into())
                         .collect(),
                     gyro_rads: None,
-                    pos_m: (0..len).map(|i| [x0, i as f64 * 0.02]).collect(),
+                    pos_m: Some((0..len).map(|i| [x0, i as f64 * 0.02]).collect()),
                     z_m: None,
                     world_from_device: None,
                 }

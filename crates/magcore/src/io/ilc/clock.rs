@@ -254,7 +254,7 @@ impl Clocked {
             mag_ut: Stream::new(&self.mag_t, &self.mag_v),
             acc_ms2: Stream::new(&self.acc_t, &self.acc_v),
             gyro_rads: (!self.gyro_t.is_empty()).then(|| Stream::new(&self.gyro_t, &self.gyro_v)),
-            pos_m: Stream::new(&self.wp_t, &self.wp_xy),
+            pos_m: Some(Stream::new(&self.wp_t, &self.wp_xy)),
             z_m: None,
             world_from_device: (!self.rot_t.is_empty())
                 .then(|| Stream::new(&self.rot_t, &self.rot_q)),

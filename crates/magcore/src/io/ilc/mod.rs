@@ -274,8 +274,8 @@ mod tests {
         // mag x = 0.1 per 20 ms, so at grid time k*20 ms + 10 ms it is 0.1 k
         assert_relative_eq!(t.mag_ut[7].x, 0.7, epsilon = 1e-9);
         // position: (0,0) at 0 s -> (3,4) at 1 s; sample 0 is at 10 ms
-        assert_relative_eq!(t.pos_m[0][0], 0.03, epsilon = 1e-9);
-        assert_relative_eq!(t.pos_m[0][1], 0.04, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m.as_ref().unwrap()[0][0], 0.03, epsilon = 1e-9);
+        assert_relative_eq!(t.pos_m.as_ref().unwrap()[0][1], 0.04, epsilon = 1e-9);
         assert!(t.gyro_rads.is_some());
         let tr = &ds.report.trials[0];
         assert_eq!((tr.trial.as_str(), tr.segments, tr.gaps), ("abc", 1, 0));

@@ -96,8 +96,12 @@ fn check_reference(ds: &DataSet) {
     // mag x = 21.4 + t at absolute t = 0.001 + k / 50
     assert_relative_eq!(tr.mag_ut[10].x, 21.4 + 0.001 + 0.2, epsilon = 1e-6);
     assert_relative_eq!(tr.acc_ms2[5].y, 9.62, epsilon = 1e-9);
-    assert_relative_eq!(tr.pos_m[10][0], 12.5 + 0.201, epsilon = 1e-6);
-    assert_relative_eq!(tr.pos_m[10][1], -4.2, epsilon = 1e-9);
+    assert_relative_eq!(
+        tr.pos_m.as_ref().unwrap()[10][0],
+        12.5 + 0.201,
+        epsilon = 1e-6
+    );
+    assert_relative_eq!(tr.pos_m.as_ref().unwrap()[10][1], -4.2, epsilon = 1e-9);
     assert!(tr.world_from_device.is_none());
     assert_eq!(tr.meta.dataset, crate::trace::DatasetKind::Magpie);
     assert_eq!(tr.meta.building, "loomis");

@@ -67,7 +67,7 @@ pub(super) fn build_trial(
         mag_ut: Stream::new(&times.mag, &mag_v),
         acc_ms2: Stream::new(&times.acc, &acc_v),
         gyro_rads: Some(Stream::new(&times.gyro, &gyro_v)),
-        pos_m: Stream::new(&times.gt, &pos.xy),
+        pos_m: Some(Stream::new(&times.gt, &pos.xy)),
         z_m: Some(Stream::new(&times.gt, &pos.z)),
         world_from_device: None,
     };

@@ -271,8 +271,8 @@ fn vector_map(
     let refs: Vec<TraceField> = train
         .iter()
         .zip(&fields)
-        .map(|(&i, b)| (traces[i].pos_m.as_slice(), b.as_slice()))
-        .collect();
+        .map(|(&i, b)| Ok((traces[i].truth("the vector map")?, b.as_slice())))
+        .collect::<Result<_>>()?;
     Ok(Some(GpMap::fit(&cfg.gp, &refs)?))
 }
 
@@ -292,7 +292,7 @@ impl Floor {
         let mut pos = Vec::new();
         let mut vals = Vec::new();
         for &i in train {
-            pos.extend_from_slice(&traces[i].pos_m);
+            pos.extend_from_slice(traces[i].truth("the magnetic map")?);
             vals.extend(features[i].feats.iter().cloned());
         }
         let map = MagMap::build(&cfg.map, &pos, &vals, 2)?;
@@ -367,7 +367,8 @@ impl Floor {
                 sd_rad: cal.spread_rad.max(cfg.min_offset_sd_rad),
             };
         }
-        if let (Some(sd), Some(p0)) = (cfg.start_from_truth_sd_m, trace.pos_m.first()) {
+        let p0 = trace.pos_m.as_deref().and_then(<[_]>::first);
+        if let (Some(sd), Some(p0)) = (cfg.start_from_truth_sd_m, p0) {
             p.start = Some([p0[0], p0[1], sd]);
         }
         p
@@ -415,12 +416,13 @@ impl Floor {
                 &channels,
                 fixes.map(|f| f[k].as_slice()),
             )?;
-            let covered = self.covered(&t.pos_m);
+            let truth = t.truth("scoring the filter")?;
+            let covered = self.covered(truth);
             let score = |pred: &[[f64; 2]]| {
                 trajectory_metrics(
                     &t.t_s,
                     pred,
-                    &t.pos_m,
+                    truth,
                     Some(&covered),
                     cfg.fix_radius_m,
                     cfg.hold_s,
@@ -443,7 +445,7 @@ impl Floor {
         }
         let truth: Vec<[f64; 2]> = test
             .iter()
-            .flat_map(|&i| traces[i].pos_m.iter().copied())
+            .flat_map(|&i| traces[i].pos_m.iter().flatten().copied())
             .collect();
         let guess_mae_m = mean_position_guess(&self.train_pos, &truth)?.mae_m;
         let summary = EvalSummary::pool(guess_mae_m, &out);
