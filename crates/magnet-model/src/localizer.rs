@@ -66,7 +66,15 @@ impl Fix {
     }
 }
 
-/// A trained network with its feature pipeline, window and normalizer.
+// A service shares one localizer across its request threads.
+const _: () = {
+    const fn send_and_sync<T: Send + Sync>() {}
+    send_and_sync::<Localizer>();
+};
+
+/// A trained network with its feature pipeline, window and normalizer. It is `Send + Sync`
+/// (asserted at compile time): a service shares one across its request threads (the
+/// `service` example).
 #[derive(Debug, Clone)]
 pub struct Localizer {
     config: ArtifactConfig,
