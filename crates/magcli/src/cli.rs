@@ -206,6 +206,13 @@ pub struct PrepArgs {
     /// Seed of the split.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
+    /// Also write the windows, targets and split as NumPy files under OUT/npy/: for each part
+    /// (train, val, test) `<part>_<features>_windows.npy` (float32 [windows, channels, 200],
+    /// raw features) and `<part>_targets.npy` (float64 [windows, 2], x, y in m), at the
+    /// windows `magcli train` trains on (4 s at a 0.4 s stride, default gravity); `index.json`
+    /// names the trace of every window.
+    #[arg(long)]
+    pub npy: bool,
 }
 
 /// `magcli train`.

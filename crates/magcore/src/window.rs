@@ -160,6 +160,35 @@ impl SequenceSet {
             .collect()
     }
 
+    /// The windows `refs` of `len` samples as an array `[windows, channels, samples]` (raw
+    /// features, as [`SequenceSet::fill_inputs`] lays them out): the face a NumPy or
+    /// PyTorch user is handed.
+    ///
+    /// ```
+    /// use magcore::{FeatureMatrix, SequenceSet, WindowConfig};
+    /// let mut set = SequenceSet::default();
+    /// let f = FeatureMatrix { channels: 2, n_samples: 5, data: (0..10).map(|i| i as f32).collect() };
+    /// set.push("a", f, Some((0..5).map(|i| [i as f64, 0.0]).collect())).unwrap();
+    /// let refs = set.windows(WindowConfig { len: 3, stride: 2 }, None);
+    /// let x = set.windows_array(&refs, 3);
+    /// assert_eq!(x.shape(), &[2, 2, 3]);
+    /// assert_eq!(x[[1, 1, 2]], 9.0); // second window, channel 1, its last sample
+    /// assert_eq!(set.targets_array(&refs).row(1).to_vec(), vec![4.0, 0.0]);
+    /// ```
+    pub fn windows_array(&self, refs: &[WindowRef], len: usize) -> ndarray::Array3<f32> {
+        let mut buf = Vec::new();
+        self.fill_inputs(refs, len, &mut buf);
+        ndarray::Array3::from_shape_vec((refs.len(), self.channels(), len), buf)
+            .expect("fill_inputs writes windows x channels x len values")
+    }
+
+    /// The targets of `refs` as an array `[windows, 2]` (x, y in metres; NaN for a trace
+    /// without ground truth, as [`SequenceSet::targets`]).
+    pub fn targets_array(&self, refs: &[WindowRef]) -> ndarray::Array2<f64> {
+        let t = self.targets(refs);
+        ndarray::Array2::from_shape_fn((t.len(), 2), |(i, j)| t[i][j])
+    }
+
     /// Writes the windows as a `[refs.len(), channels, len]` row-major buffer into `out`.
     ///
     /// `out` is cleared and resized; reusing it across batches avoids allocation.

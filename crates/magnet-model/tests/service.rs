@@ -1,5 +1,6 @@
 //! The service example on loopback: concurrent requests get the fixes the library gives
 //! (`Localizer::locate` at a stride of 50, what `magcli predict --stride 50` prints).
+#![allow(clippy::unwrap_used)] // fixtures built here may panic; the code under test may not
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 

@@ -4,8 +4,15 @@
 //! traces (tens of millions of samples per second), so one cache serves every feature set.
 use std::time::Instant;
 
-use anyhow::Result;
+use std::path::Path;
+
+use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
+use magcore::pipeline::Pipeline;
+use magcore::rotation::RotationSpec;
+use magcore::split::Split;
+use magnet_model::TrainConfig;
+use ndarray_npy::WriteNpyExt;
 use serde_json::json;
 
 use crate::cli::PrepArgs;
@@ -41,6 +48,9 @@ pub fn run(a: &PrepArgs) -> Result<()> {
         &a.out.join("split.json"),
         split.to_manifest(&ids).as_bytes(),
     )?;
+    if a.npy {
+        write_npy(&a.out.join("npy"), &loaded, &features, &split, &ids)?;
+    }
     let t2 = Instant::now();
     let _ = magcore::cache::read_traces(&a.out.join("traces.trc"))?;
     let reread_s = t2.elapsed().as_secs_f64();
@@ -66,5 +76,65 @@ pub fn run(a: &PrepArgs) -> Result<()> {
         read_s,
         reread_s
     );
+    Ok(())
+}
+
+/// Writes the NumPy face of the data set under `dir` (see `magcli prep --npy`): the windows
+/// of every part and feature set as training cuts them, their targets and an index.
+fn write_npy(
+    dir: &Path,
+    loaded: &data::Loaded,
+    features: &[FeatureSet],
+    split: &Split,
+    ids: &[String],
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let window = TrainConfig::DEFAULT_WINDOW;
+    let save = |name: String,
+                write: &dyn Fn(&mut Vec<u8>) -> Result<(), ndarray_npy::WriteNpyError>|
+     -> Result<()> {
+        let mut bytes = Vec::new();
+        write(&mut bytes).with_context(|| format!("encoding {name}"))?;
+        magcore::durable::write_atomic(&dir.join(&name), &bytes)?;
+        Ok(())
+    };
+    let parts = [
+        ("train", &split.train),
+        ("val", &split.val),
+        ("test", &split.test),
+    ];
+    let mut index = serde_json::Map::new();
+    for (n, f) in features.iter().enumerate() {
+        let pipeline = Pipeline {
+            features: *f,
+            ..Default::default()
+        };
+        let prepared = loaded
+            .traces
+            .iter()
+            .map(|t| pipeline.prepare(t))
+            .collect::<magcore::Result<Vec<_>>>()?;
+        let set = pipeline.sequences(&prepared, &RotationSpec::None, 0)?;
+        for (part, traces) in parts {
+            let refs = set.windows(window, Some(traces));
+            let x = set.windows_array(&refs, window.len);
+            save(format!("{part}_{}_windows.npy", f.name()), &|b| {
+                x.write_npy(b)
+            })?;
+            if n == 0 {
+                if set.has_truth() {
+                    let y = set.targets_array(&refs);
+                    save(format!("{part}_targets.npy"), &|b| y.write_npy(b))?;
+                }
+                let trace_of: Vec<&str> = refs.iter().map(|r| ids[r.trace].as_str()).collect();
+                index.insert(part.into(), json!(trace_of));
+            }
+        }
+    }
+    rundir::write_json(
+        &dir.join("index.json"),
+        &json!({"window": window, "features": features.iter().map(|f| f.name()).collect::<Vec<_>>(),
+                "targets": loaded.traces.iter().all(|t| t.has_truth()), "trace_of_window": index}),
+    )?;
     Ok(())
 }

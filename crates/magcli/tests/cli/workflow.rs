@@ -326,6 +326,53 @@ fn plot_cdf_of_test_errors() {
 }
 
 #[test]
+fn prep_npy_writes_the_windows_training_sees() {
+    let out = shared_dir().join("prep-csl-npy");
+    ok(magcli()
+        .args(["prep", "--building", "sim-csl", "--npy", "--out"])
+        .arg(&out));
+    let npy = out.join("npy");
+    // The windows training cuts: the cache's traces, the default pipeline, W = 200 at a
+    // stride of 20 on the split's training traces, in split order.
+    let traces = magcore::cache::read_traces(&out.join("traces.trc")).unwrap();
+    let ids: Vec<String> = traces
+        .iter()
+        .map(|t| magcore::pipeline::trace_id(&t.meta))
+        .collect();
+    let manifest = std::fs::read_to_string(out.join("split.json")).unwrap();
+    let split = magcore::split::Split::from_manifest(&manifest, &ids, "split.json").unwrap();
+    let window = magnet_model::TrainConfig::DEFAULT_WINDOW;
+    for f in [magcore::FeatureSet::Inv, magcore::FeatureSet::Raw] {
+        let pipeline = magcore::pipeline::Pipeline {
+            features: f,
+            ..Default::default()
+        };
+        let prepared: Vec<_> = traces
+            .iter()
+            .map(|t| pipeline.prepare(t).unwrap())
+            .collect();
+        let set = pipeline
+            .sequences(&prepared, &magcore::rotation::RotationSpec::None, 0)
+            .unwrap();
+        for (part, list) in [("train", &split.train), ("test", &split.test)] {
+            let refs = set.windows(window, Some(list));
+            let x: ndarray::Array3<f32> =
+                ndarray_npy::read_npy(npy.join(format!("{part}_{}_windows.npy", f.name())))
+                    .unwrap();
+            assert_eq!(x.shape(), &[refs.len(), f.channels(), 200]);
+            assert!(refs.len() > 50, "{part}: {}", refs.len());
+            assert_eq!(x, set.windows_array(&refs, 200), "{part} {}", f.name());
+            let y: ndarray::Array2<f64> =
+                ndarray_npy::read_npy(npy.join(format!("{part}_targets.npy"))).unwrap();
+            assert_eq!(y, set.targets_array(&refs));
+        }
+    }
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(npy.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["window"]["stride"], 20);
+}
+
+#[test]
 fn prep_cache_is_read_by_train() {
     let (cache, _) = data_folder(&["prep", "--building", "sim-csl"], "prep-csl");
     assert!(cache.join("prep.json").exists() && cache.join("split.json").exists());

@@ -331,9 +331,8 @@ pub(super) fn dead_reckoning(
 pub(super) fn field_structure(traces: &[Trace], prepared: &[Prepared], pdr_cfg: &PdrConfig) {
     const BINS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
     let bin = |d: f64| BINS.iter().position(|&b| d < b);
-    let mut within = [(0.0, 0usize); 6];
-    let mut same = [(0.0, 0usize); 6];
-    let mut opp = [(0.0, 0usize); 6];
+    let (mut within, mut same, mut opp) =
+        ([(0.0, 0usize); 6], [(0.0, 0usize); 6], [(0.0, 0usize); 6]);
     // Subsample every 5th sample, with its heading from the step model.
     let mut pts: Vec<(usize, [f64; 2], f64, f64)> = Vec::new();
     let mut near_time = [(0.0, 0usize); 3]; // cross-trace pairs < 1 m: same hour, same day, other days
