@@ -213,29 +213,24 @@ impl StreamLocator {
                 cov_m2: None,
             });
         }
-        let mut buf = std::mem::take(&mut self.buf);
         let fix = match self.loc.uncertainty() {
             Some(head) => {
                 let mut out = Vec::with_capacity(1);
-                let r = self
-                    .loc
-                    .run_normalizing_estimates(head, &mut buf, 1, &mut out);
-                r.map(|()| out.first().map(|e| Fix::from_estimate(t_s, e)))
+                self.loc
+                    .run_normalizing_estimates(head, &mut self.buf, 1, &mut out)?;
+                out.first().map(|e| Fix::from_estimate(t_s, e))
             }
             None => {
                 let mut out = Vec::with_capacity(1);
-                let r = self.loc.run_normalizing(&mut buf, 1, &mut out);
-                r.map(|()| {
-                    out.first().map(|&pos_m| Fix {
-                        t_s,
-                        pos_m,
-                        cov_m2: None,
-                    })
+                self.loc.run_normalizing(&mut self.buf, 1, &mut out)?;
+                out.first().map(|&pos_m| Fix {
+                    t_s,
+                    pos_m,
+                    cov_m2: None,
                 })
             }
         };
-        self.buf = buf;
-        fix?.ok_or_else(|| ModelError::Input("the network gave no output".into()))
+        fix.ok_or_else(|| ModelError::Input("the network gave no output".into()))
     }
 }
 

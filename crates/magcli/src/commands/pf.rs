@@ -181,6 +181,7 @@ fn draw_traces(
     let mut figures = Vec::new();
     for (k, l) in locs.iter().take(a.trace_plots).enumerate() {
         let t = &traces[l.trace];
+        let truth = t.truth("the figure")?;
         let path = dir.join(format!("pf_trace{k}.png"));
         let fig = pfplot::PfFigure {
             title: format!(
@@ -193,9 +194,9 @@ fn draw_traces(
                     .map_or("never".into(), |s| format!("{s:.0} s"))
             ),
             floor_image: plan.as_ref(),
-            extent_m: pfplot::extent(floor_wh, &floor.walkable, t.truth("the figure")?),
+            extent_m: pfplot::extent(floor_wh, &floor.walkable, truth),
             walkable: &floor.walkable,
-            truth: t.truth("the figure")?,
+            truth,
             online: &l.output.online_m,
             smoothed: &l.output.smoothed_m,
             clouds: &l.output.snapshots,

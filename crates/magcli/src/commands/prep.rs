@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use magcore::features::FeatureSet;
-use magcore::pipeline::Pipeline;
+use magcore::pipeline::{Pipeline, Prepared};
 use magcore::rotation::RotationSpec;
 use magcore::split::Split;
 use magnet_model::TrainConfig;
@@ -29,14 +29,21 @@ pub fn run(a: &PrepArgs) -> Result<()> {
     let t = Instant::now();
     let loaded = data::load(&a.source)?;
     let read_s = t.elapsed().as_secs_f64();
-    // Check that every requested pipeline works on the data before writing anything.
+    // Check that every requested pipeline works on the data before writing anything (the
+    // prepared traces are kept for --npy).
+    let mut prepared = Vec::new();
     for f in &features {
-        let p = magcore::pipeline::Pipeline {
+        let p = Pipeline {
             features: *f,
             ..Default::default()
         };
-        for tr in &loaded.traces {
-            p.prepare(tr)?;
+        let traces = loaded
+            .traces
+            .iter()
+            .map(|tr| p.prepare(tr))
+            .collect::<magcore::Result<Vec<_>>>()?;
+        if a.npy {
+            prepared.push((p, traces));
         }
     }
     let ids = loaded.ids();
@@ -49,7 +56,7 @@ pub fn run(a: &PrepArgs) -> Result<()> {
         split.to_manifest(&ids).as_bytes(),
     )?;
     if a.npy {
-        write_npy(&a.out.join("npy"), &loaded, &features, &split, &ids)?;
+        write_npy(&a.out.join("npy"), &loaded, &prepared, &split, &ids)?;
     }
     let t2 = Instant::now();
     let _ = magcore::cache::read_traces(&a.out.join("traces.trc"))?;
@@ -80,11 +87,12 @@ pub fn run(a: &PrepArgs) -> Result<()> {
 }
 
 /// Writes the NumPy face of the data set under `dir` (see `magcli prep --npy`): the windows
-/// of every part and feature set as training cuts them, their targets and an index.
+/// of every part and feature set (`prepared`: each pipeline with the data's traces prepared
+/// by it) as training cuts them, their targets and an index.
 fn write_npy(
     dir: &Path,
     loaded: &data::Loaded,
-    features: &[FeatureSet],
+    prepared: &[(Pipeline, Vec<Prepared>)],
     split: &Split,
     ids: &[String],
 ) -> Result<()> {
@@ -104,17 +112,9 @@ fn write_npy(
         ("test", &split.test),
     ];
     let mut index = serde_json::Map::new();
-    for (n, f) in features.iter().enumerate() {
-        let pipeline = Pipeline {
-            features: *f,
-            ..Default::default()
-        };
-        let prepared = loaded
-            .traces
-            .iter()
-            .map(|t| pipeline.prepare(t))
-            .collect::<magcore::Result<Vec<_>>>()?;
-        let set = pipeline.sequences(&prepared, &RotationSpec::None, 0)?;
+    for (n, (pipeline, traces)) in prepared.iter().enumerate() {
+        let f = pipeline.features;
+        let set = pipeline.sequences(traces, &RotationSpec::None, 0)?;
         for (part, traces) in parts {
             let refs = set.windows(window, Some(traces));
             let x = set.windows_array(&refs, window.len);
@@ -133,7 +133,7 @@ fn write_npy(
     }
     rundir::write_json(
         &dir.join("index.json"),
-        &json!({"window": window, "features": features.iter().map(|f| f.name()).collect::<Vec<_>>(),
+        &json!({"window": window, "features": prepared.iter().map(|(p, _)| p.features.name()).collect::<Vec<_>>(),
                 "targets": loaded.traces.iter().all(|t| t.has_truth()), "trace_of_window": index}),
     )?;
     Ok(())

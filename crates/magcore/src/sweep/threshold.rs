@@ -202,12 +202,12 @@ pub fn thresholds(rows: &[Row], paper: Option<PaperBuilding>) -> Vec<Threshold> 
             .iter()
             .filter(|r| r.scenario == scenario && r.model == model)
             .map(|r| r.seed)
-            .filter(|&s| {
-                !of_seed(s, FeatureSet::Raw).is_empty() && !of_seed(s, FeatureSet::Inv).is_empty()
-            })
             .collect();
         seeds.sort();
         seeds.dedup();
+        seeds.retain(|&s| {
+            !of_seed(s, FeatureSet::Raw).is_empty() && !of_seed(s, FeatureSet::Inv).is_empty()
+        });
         // The seed-mean curves over those seeds only.
         let paired: Vec<Row> = rows
             .iter()
@@ -237,15 +237,12 @@ pub fn thresholds(rows: &[Row], paper: Option<PaperBuilding>) -> Vec<Threshold> 
                 )
             })
             .collect();
-        let lowest = |k: usize| -> Option<f64> {
+        // The range over the seeds of one end of the brackets (`None` when a seed has none).
+        let ends = |k: usize| -> Option<(f64, f64)> {
             let v: Option<Vec<f64>> = per_seed_bracket_deg.iter().map(|b| b[k]).collect();
-            v.filter(|v| !v.is_empty()).map(|v| min_max(&v).0)
+            v.filter(|v| !v.is_empty()).map(|v| min_max(&v))
         };
-        let highest = |k: usize| -> Option<f64> {
-            let v: Option<Vec<f64>> = per_seed_bracket_deg.iter().map(|b| b[k]).collect();
-            v.filter(|v| !v.is_empty()).map(|v| min_max(&v).1)
-        };
-        let bracket_deg = [lowest(0), highest(1)];
+        let bracket_deg = [ends(0).map(|e| e.0), ends(1).map(|e| e.1)];
         let paper_deg = paper.and_then(|p| p.threshold_deg(scenario));
         let first = raw[0].0;
         let c = crossing(&raw, &inv);
