@@ -1,5 +1,9 @@
 //! Command-line arguments (clap): every `Args` struct of magcli lives here, and this module
 //! imports nothing of `commands`. Names and flags listed in the issues are a contract.
+// The doc comments of the clap structs here are the terminal help texts (plain text with
+// <PLACEHOLDERS> and SPEC:GRAMMAR), not rustdoc markdown: its HTML and link checks do not
+// apply to them.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -451,6 +455,12 @@ pub struct PfArgs {
     /// covariance, weight the particles beside the map (its test split is used).
     #[arg(long, value_name = "RUN_DIR")]
     pub model: Option<PathBuf>,
+    /// A recording to localize instead of scoring test traces (a CSV or ILC file or folder;
+    /// it needs no ground truth): the floor is learned from every trace of the data set (or
+    /// the training part of `--split`), pf_positions.csv leaves the truth and error cells
+    /// empty where the recording has none, and nothing is scored.
+    #[arg(long, value_name = "FILE")]
+    pub recording: Option<PathBuf>,
     /// Windows of `--model` end every N samples of the trace (whole blocks for a
     /// decimating model).
     #[arg(long, value_name = "N", default_value_t = 50)]

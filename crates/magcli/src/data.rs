@@ -150,7 +150,7 @@ pub fn load(src: &DataArgs) -> Result<Loaded> {
 }
 
 /// Loads a prep cache or reads a data set, keeping only `building`'s traces when given.
-fn load_path(path: &Path, building: Option<&str>, fmt: Format) -> Result<Loaded> {
+pub fn load_path(path: &Path, building: Option<&str>, fmt: Format) -> Result<Loaded> {
     if !path.exists() {
         return Err(usage(format!(
             "--data {}: no such file or directory",

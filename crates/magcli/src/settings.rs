@@ -1,6 +1,10 @@
 //! Settings resolve in one place: command-line flags over a TOML experiment file over the
 //! library's defaults ([`TrainSettings`]).
 //! Unknown keys and bad values are errors naming the key and the allowed values.
+// The doc comments of the clap structs here are the terminal help texts (plain text with
+// <PLACEHOLDERS> and SPEC:GRAMMAR), not rustdoc markdown: its HTML and link checks do not
+// apply to them.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;

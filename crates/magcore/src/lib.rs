@@ -13,13 +13,21 @@
 //! each, used by every module: [`stats`] (quantiles, bootstrap intervals), [`geometry`] (distance, path length,
 //! coverage), [`durable`] (atomic, fsynced writes).
 //!
+//! **The front door.** What a service linking magcore needs is re-exported here: a recording
+//! is read into a [`DataSet`] of [`Trace`]s ([`io::read`] with [`ReadOptions`], any
+//! [`Format`]; ground truth optional, [`Trace::truth`]), or built sample by sample from
+//! [`ImuSample`]s at any rate through a [`StreamResampler`]; a [`Pipeline`] turns traces into
+//! [`FeatureSet`] features and [`SequenceSet`] windows ([`WindowConfig`]) under a
+//! [`RotationSpec`]; a [`Floor`] learned from surveyed traces localizes a recording with the
+//! particle filter ([`Floor::track`], no network and no ground truth needed). Localizing with
+//! the network (a recording or a stream) is the `magnet-model` crate's `Localizer` and
+//! `StreamLocator`, whose crate documentation shows the three uses end to end.
+//!
 //! From text to network windows, with the rotation invariance the paper relies on:
 //!
 //! ```
-//! use magcore::io::{csv, ReadOptions};
-//! use magcore::pipeline::Pipeline;
-//! use magcore::rotation::RotationSpec;
-//! use magcore::{FeatureSet, WindowConfig};
+//! use magcore::io::csv;
+//! use magcore::{FeatureSet, Pipeline, ReadOptions, RotationSpec, WindowConfig};
 //!
 //! // Ten seconds of a phone walking east along y = 0 (t, magnetometer µT, accelerometer
 //! // m/s², position m), as a plain CSV.
@@ -77,6 +85,11 @@ pub mod trace;
 pub mod window;
 
 pub use error::{Error, Result};
-pub use features::{FeatureMatrix, FeatureSet};
+pub use features::{FeatureMatrix, FeatureSet, ImuSample};
+pub use io::{DataSet, Format, ReadOptions};
+pub use pipeline::{Pipeline, Prepared};
+pub use positioning::particle::{EvalConfig, FilterOutput, Floor};
+pub use resample::{Continuity, StreamResampler};
+pub use rotation::RotationSpec;
 pub use trace::{DatasetKind, Trace, TraceMeta};
 pub use window::{SequenceSet, WindowConfig, WindowRef};

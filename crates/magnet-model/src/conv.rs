@@ -22,7 +22,7 @@
 //! gradients, to `Burn`.
 //!
 //! Padding follows PyTorch: total = d·(k−1), left = total / 2 (floor), right = the
-//! rest; y[t] = Σ_j w[j]·x[t + j·d − left], zero outside 0..W.
+//! rest; `y[t] = Σ_j w[j]·x[t + j·d − left]`, zero outside 0..W.
 
 use burn::module::Param;
 use burn::nn::Initializer;

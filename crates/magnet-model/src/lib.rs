@@ -72,6 +72,9 @@ pub mod uncertainty;
 
 pub use error::{ModelError, Result};
 pub use localizer::{Fix, Localizer};
+/// The data crate this one builds on, so that a service can depend on `magnet-model` alone
+/// (`magnet_model::magcore::ImuSample`, say).
+pub use magcore;
 pub use magnet::{ConvLayer, MagNet, MagNetConfig};
 pub use network::{Arch, Network, NetworkConfig};
 pub use stream::StreamLocator;

@@ -4,7 +4,7 @@
 //! Initialization is seeded by our own RNG ([`NetworkConfig::init_seeded`]), not burn's
 //! process-wide one (shared by all threads), so the same seed gives the same weights even
 //! while other code draws burn random numbers concurrently.
-use burn::module::{ModuleMapper, Param};
+use burn::module::{ModuleMapper, Param, ParamId};
 use burn::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -109,11 +109,15 @@ impl NetworkConfig {
 
     /// Builds the network with every parameter drawn from `Pcg64Mcg::seed_from_u64(seed)`:
     /// uniform in ±1/√fan_in (PyTorch's default for Conv1d, Linear and their biases).
+    /// Parameter ids are their visiting order (0, 1, ...) instead of burn's random ones, so
+    /// the weights files of two identical trainings are identical byte for byte (the ids are
+    /// written in them, and the optimizer state is keyed by them).
     pub fn init_seeded(&self, device: &Device, seed: u64) -> Network {
         let net = self.init(device);
         let mut mapper = SeededInit {
             rng: Pcg64Mcg::seed_from_u64(seed),
             fan_in: 1,
+            next_id: 0,
         };
         net.map(&mut mapper)
     }
@@ -124,6 +128,8 @@ impl NetworkConfig {
 struct SeededInit {
     rng: Pcg64Mcg,
     fan_in: usize,
+    /// The id the next parameter gets.
+    next_id: u64,
 }
 
 impl ModuleMapper for SeededInit {
@@ -141,7 +147,10 @@ impl ModuleMapper for SeededInit {
             .map(|_| self.rng.random_range(-bound..bound))
             .collect();
         let device = param.lazy_device();
-        Param::from_data(TensorData::new(values, shape), &device)
+        let mut p = Param::from_data(TensorData::new(values, shape), &device);
+        p.id = ParamId::from(self.next_id);
+        self.next_id += 1;
+        p
     }
 }
 
@@ -222,6 +231,9 @@ mod tests {
         let a = weights(&cfg.init_seeded(&dev, 7));
         assert_eq!(a, weights(&cfg.init_seeded(&dev, 7)));
         assert_ne!(a, weights(&cfg.init_seeded(&dev, 8)));
+        // The weights file, parameter ids included, is the same byte for byte.
+        let bytes = |seed| crate::artifact::weights_bytes(&cfg.init_seeded(&dev, seed)).unwrap();
+        assert_eq!(bytes(7), bytes(7));
     }
 
     #[test]

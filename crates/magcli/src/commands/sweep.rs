@@ -16,12 +16,12 @@
 //! fingerprinting fitted on the training traces under the scenario's training rotation
 //! (`model` = `knn`) and the mean-position guess (`guess`).
 //!
-//! The work is cut into units, one per network ([`unit`]): train it (or find it in the
+//! The work is cut into units, one per network ([`unit`](mod@unit)): train it (or find it in the
 //! cache), then evaluate every row that needs it. The `local` launcher runs the units
 //! `--jobs` at a time (each worker in its own rayon pool); the `slurm` launcher ([`slurm`])
 //! runs each as a task of one Slurm job array. Both run the same unit code, which writes its
-//! result to DIR/units/<network>.json; the rows are then merged into the same files.
-//! Trained models are cached under DIR/models/<config hash>/, unit results and finished rows
+//! result to `DIR/units/<network>.json`; the rows are then merged into the same files.
+//! Trained models are cached under `DIR/models/<config hash>/`, unit results and finished rows
 //! of DIR/sweep.csv are kept, so an interrupted sweep resumes where it stopped; a training
 //! cut by Ctrl-C (or killed by Slurm) resumes from its checkpoint and is never taken for a
 //! finished model.

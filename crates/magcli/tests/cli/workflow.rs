@@ -556,6 +556,26 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
         .arg(&run)
         .assert()
         .success();
+    // The same training uninterrupted writes the same weights, byte for byte (parameter ids
+    // included), so meta.json's checksum fingerprints a reproduced run.
+    let again = dir.path().join("again");
+    let m2 = ok_json(
+        magcli()
+            .args("train --building sim-csl --features inv --json --config".split(' '))
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&again),
+    );
+    assert_eq!(m2["test_mae_m"], m["test_mae_m"], "{m2} vs {m}");
+    let weights = |d: &std::path::Path| std::fs::read(d.join("weights.bpk")).unwrap();
+    assert!(weights(&again) == weights(&run), "weights.bpk differ");
+    let sha = |d: &std::path::Path| {
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("meta.json")).unwrap()).unwrap();
+        meta["sha256_weights"].clone()
+    };
+    assert!(sha(&run).is_string());
+    assert_eq!(sha(&again), sha(&run));
 }
 
 #[test]

@@ -13,13 +13,13 @@ pub const DEFAULT_FRACTIONS: (f64, f64) = (0.7, 0.15);
 /// How to split a data set, as written on the command line or in an experiment file.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SplitSpec {
-    /// `auto`: the manifest that came with the data (a prep cache), else [`Split::by_path`]
+    /// `auto`: the manifest that came with the data (a prep cache), else [`Split::by_path`](super::Split::by_path)
     /// with [`DEFAULT_FRACTIONS`] when every trace is a survey trial (the `sim-*-paths`
     /// buildings, in memory or written to disk in the MagPIE layout with their trial
-    /// labels), else the MagPIE rule for MagPIE data ([`Split::magpie_rule`]), else
+    /// labels), else the MagPIE rule for MagPIE data ([`Split::magpie_rule`](super::Split::magpie_rule)), else
     /// [`DEFAULT_FRACTIONS`] by seed.
     Auto,
-    /// `by-path` or `by-path:TRAIN:VAL`: [`Split::by_path`] with these fractions (default
+    /// `by-path` or `by-path:TRAIN:VAL`: [`Split::by_path`](super::Split::by_path) with these fractions (default
     /// [`DEFAULT_FRACTIONS`]) of the trials of each path and direction.
     ByPath {
         /// Fraction of each path and direction's trials for training.
@@ -27,14 +27,14 @@ pub enum SplitSpec {
         /// Fraction of each path and direction's trials for validation.
         val: f64,
     },
-    /// `fraction:TRAIN:VAL`: [`Split::by_fraction`] with these fractions (the rest is test).
+    /// `fraction:TRAIN:VAL`: [`Split::by_fraction`](super::Split::by_fraction) with these fractions (the rest is test).
     Fraction {
         /// Fraction of the traces for training.
         train: f64,
         /// Fraction of the traces for validation.
         val: f64,
     },
-    /// Any other text: the path of a manifest JSON written by [`Split::to_manifest`].
+    /// Any other text: the path of a manifest JSON written by [`Split::to_manifest`](super::Split::to_manifest).
     Manifest(PathBuf),
 }
 

@@ -38,7 +38,7 @@ pub enum Pose {
 /// on top of the common wobble (`WalkParams::roll_wobble_deg`).
 ///
 /// Assumptions (no measurement of a free hand-held hold was reachable): the mean pitch is
-/// the reading pose's 30° (head flexion 31-38° while browsing and texting [S14]); the
+/// the reading pose's 30° (head flexion 31-38° while browsing and texting \[S14\]); the
 /// per-walk spread (12° pitch, 10° roll) and the drift (8° / 6°, τ 10 s) make pitch and
 /// roll vary by tens of degrees over a survey, as the issue asks for; the sway adds 3° rms.
 ///

@@ -5,8 +5,8 @@
 //!
 //! | measurement | height | σ\|B\| | 1/e length of \|B\| along the track |
 //! |---|---|---|---|
-//! | two Hangzhou malls, 14 floors, hand-held [S6] | hand (1.0-1.3 m) | 5.4-8.2 µT | 3.6-5.4 m (±30 %) |
-//! | Aalto lab, wheeled robot, Solin et al. [S5] | about 0.3 m | 12.5 µT | 0.45 m |
+//! | two Hangzhou malls, 14 floors, hand-held \[S6\] | hand (1.0-1.3 m) | 5.4-8.2 µT | 3.6-5.4 m (±30 %) |
+//! | Aalto lab, wheeled robot, Solin et al. \[S5\] | about 0.3 m | 12.5 µT | 0.45 m |
 //! | today's default field (`today`), along the walks | 1.1 m | 4.8-6.4 µT | 3.2-3.3 m |
 //!
 //! The levels add the sources of [`super::field_sources`] (their moments and placements are
@@ -29,7 +29,7 @@ use crate::error::{Error, Result};
 /// | `furnished` | a frame every 4 m of interior wall (30 % steel leaves), a cabinet every 6 m, a locker bank every 40 m, a conduit above half the corridors, floor rebar as measured near a floor (σ 12.5 µT at 0.3 m, ℓ 0.32 m), at the moments of the module docs of [`super::field_sources`] |
 /// | `cluttered` | a steel door every 3 m, a cabinet every 3 m, a locker bank every 15 m, a cable tray above every corridor, the same rebar |
 /// | `knee-height` | `cluttered`, with the rebar as a phone 0.6 m above the floor would see it |
-/// | `near-floor` | `cluttered`, with a rebar term at hand height sized so that \|B\| has the σ (12.5 µT) and 1/e length (0.45 m) measured 0.3 m above a floor [S5] |
+/// | `near-floor` | `cluttered`, with a rebar term at hand height sized so that \|B\| has the σ (12.5 µT) and 1/e length (0.45 m) measured 0.3 m above a floor \[S5\] |
 ///
 /// `knee-height` and `near-floor` are not buildings a hand-held phone walks through: they
 /// put the roughness of a floor's near field at hand height, to test a model against it.
@@ -58,7 +58,7 @@ pub enum FieldLevel {
     Cluttered,
     /// `cluttered` with the rebar as seen 0.6 m above the floor.
     KneeHeight,
-    /// `cluttered` with the near-floor roughness of [S5] at hand height.
+    /// `cluttered` with the near-floor roughness of \[S5\] at hand height.
     NearFloor,
 }
 
@@ -138,7 +138,7 @@ impl FieldLevel {
         };
         // The rebar's reference height is where `measured` holds (0.3 m above the floor):
         // `knee-height` puts the hand 0.6 m above the floor (0.3 m above that height),
-        // `near-floor` at that height with the short scale and σ tuned to [S5]'s totals.
+        // `near-floor` at that height with the short scale and σ tuned to \[S5\]'s totals.
         field.rebar = match self {
             FieldLevel::KneeHeight => Rebar {
                 z_ref_m: (hand_m - 0.3).clamp(0.0, 3.0),
@@ -155,7 +155,7 @@ impl FieldLevel {
     }
 }
 
-/// Length scale of the rebar term of `near-floor`, metres: shorter than [S5]'s ℓ = 0.32 m
+/// Length scale of the rebar term of `near-floor`, metres: shorter than \[S5\]'s ℓ = 0.32 m
 /// because the longer scales of the rest of the field lengthen the 1/e length of the sum
 /// (tuned with the `field_levels` example to 1/e at about 0.45 m).
 const NEAR_FLOOR_LENGTH_M: f64 = 0.23;

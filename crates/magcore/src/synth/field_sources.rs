@@ -5,7 +5,7 @@
 //!
 //! Every source is off by default ([`FieldParams::default`](super::FieldParams) is the field
 //! of generator version 1) and draws from its own RNG stream, derived from the field's stream
-//! without consuming from it ([`sub_stream`]): turning a source on changes neither the
+//! without consuming from it (`sub_stream`): turning a source on changes neither the
 //! default draws nor any other source's.
 //!
 //! **Moments.** The physics notes (`docs/synthetic-data-physics.md` §3b) give "doors,
@@ -32,7 +32,7 @@
 //! wall, `synth/walk.rs`) stays 0.3 m from every dipole (§3b). Doors: one per room, rooms
 //! about half a 6.5-8 m column bay wide (§8-9); frames at every door; lockers in banks recessed
 //! into the corridor wall; cabinets in the rooms; conduits above a suspended corridor
-//! ceiling. Floor rebar: the short length scale measured 0.3 m above a floor (§2, [S5]:
+//! ceiling. Floor rebar: the short length scale measured 0.3 m above a floor (§2, \[S5\]:
 //! 1/e of |B| at 0.45 m, i.e. ℓ ≈ 0.32 m, σ|B| 12.5 µT), decaying upwards as exp(-κ·Δz) (§3a).
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};

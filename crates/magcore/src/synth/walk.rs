@@ -202,7 +202,7 @@ const H: f64 = 0.01;
 /// Simulates one walk of `n_out` samples at 50 Hz in `building`, on a random route.
 ///
 /// Steps (and the order of the random draws): the walker's cruise speed and cadence, a
-/// route, the speed profile along it, the per-walk hand constants ([`Gait`]), the re-grips,
+/// route, the speed profile along it, the per-walk hand constants (`Gait`), the re-grips,
 /// the 100 Hz trajectory, then the inertial signals averaged to 50 Hz.
 pub fn simulate(
     building: &Building,

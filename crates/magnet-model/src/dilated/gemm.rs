@@ -17,7 +17,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-/// Which implementation [`gemm_acc`] uses.
+/// Which implementation the convolution's matrix products (`gemm_acc`) use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GemmKernel {
     /// The `gemm` crate: SIMD micro-kernels chosen at run time (AVX-512 / AVX2+FMA / scalar).
@@ -57,7 +57,7 @@ pub fn gemm_kernel() -> GemmKernel {
     }
 }
 
-/// Selects the implementation of [`gemm_acc`] for the whole process.
+/// Selects the implementation of the matrix products (`gemm_acc`) for the whole process.
 pub fn set_gemm_kernel(kernel: GemmKernel) {
     let v = match kernel {
         GemmKernel::Simd => SIMD,

@@ -348,7 +348,7 @@ pub struct EpochReport {
     pub best_epoch: usize,
 }
 
-/// Result of [`train`].
+/// Result of [`Training::run`](super::Training::run).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainOutcome {
     /// The run directory (an artifact: config.json, weights.bpk = best weights, meta.json).

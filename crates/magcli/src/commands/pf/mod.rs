@@ -6,8 +6,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use magcore::Trace;
 use magcore::positioning::particle::{
-    EvalConfig, EvalSummary, FieldModel, Floor, Localization, ParticleConfig, WindowFix,
-    evaluate_traces,
+    EvalConfig, EvalSummary, FieldModel, FilterOutput, Floor, Localization, ParticleConfig,
+    WindowFix, evaluate_traces,
 };
 use magcore::split::Split;
 use magnet_model::Localizer;
@@ -18,19 +18,24 @@ use crate::exit::usage;
 use crate::pfplot::FloorImage;
 use crate::{data, pfplot, rundir};
 
+mod recording;
+
 /// Runs `magcli pf`.
 pub fn run(a: &PfArgs) -> Result<()> {
     let loaded = data::load(&a.source)?;
     let dir = a.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("pf-{}-seed{}", loaded.label, a.seed))
     });
-    let ids = loaded.ids();
     let loc = match &a.model {
         Some(m) => Some(Localizer::load(m).with_context(|| format!("--model {}", m.display()))?),
         None => None,
     };
-    let split = pf_split(a, &loaded, &ids)?;
     let cfg = pf_config(a)?;
+    if let Some(rec) = &a.recording {
+        return recording::run(a, rec, loaded, loc.as_ref(), &cfg, &dir);
+    }
+    let ids = loaded.ids();
+    let split = pf_split(a, &loaded, &ids)?;
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     rundir::write_record(
         &dir,
@@ -68,21 +73,25 @@ pub fn run(a: &PfArgs) -> Result<()> {
     pb.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
 
-    write_positions(
-        &dir.join("pf_positions.csv"),
-        &loaded.traces,
-        &ids,
-        &ev.traces,
-    )?;
-    let figures = draw_traces(
-        a,
-        &dir,
-        &loaded.traces,
-        &ids,
-        &split.test,
-        &floor,
-        &ev.traces,
-    )?;
+    let tracks: Vec<Track> = ev
+        .traces
+        .iter()
+        .map(|l| Track {
+            trace: l.trace,
+            output: &l.output,
+            title: format!(
+                "{}: online {:.1} m, smoothed {:.1} m, first fix {}",
+                ids[l.trace],
+                l.online.mean_m,
+                l.smoothed.mean_m,
+                l.online
+                    .ttff_s
+                    .map_or("never".into(), |s| format!("{s:.0} s"))
+            ),
+        })
+        .collect();
+    write_positions(&dir.join("pf_positions.csv"), &loaded.traces, &ids, &tracks)?;
+    let figures = draw_traces(a, &dir, &loaded.traces, &split.test, &floor, &tracks)?;
     let sm = &ev.summary;
     let mut m = serde_json::to_value(sm)?;
     if let Some(obj) = m.as_object_mut() {
@@ -162,16 +171,25 @@ fn pf_config(a: &PfArgs) -> Result<EvalConfig> {
     Ok(cfg)
 }
 
-/// Draws the first `--trace-plots` localized traces (DIR/pf_trace<k>.png) on the floor
-/// plan when there is one; returns the files written.
+/// One trace the filter ran on, as the positions file and the figures need it.
+struct Track<'a> {
+    /// Index of the trace.
+    trace: usize,
+    /// The filter's estimates.
+    output: &'a FilterOutput,
+    /// The figure's title.
+    title: String,
+}
+
+/// Draws the first `--trace-plots` tracks (`DIR/pf_trace<k>.png`) on the floor plan when
+/// there is one, with the true path where the trace has one; returns the files written.
 fn draw_traces(
     a: &PfArgs,
     dir: &Path,
     traces: &[Trace],
-    ids: &[String],
     test: &[usize],
     floor: &Floor,
-    locs: &[Localization],
+    tracks: &[Track],
 ) -> Result<Vec<String>> {
     let floor_wh = floor_size(traces, test);
     let plan = match floor_wh {
@@ -179,27 +197,18 @@ fn draw_traces(
         _ => None,
     };
     let mut figures = Vec::new();
-    for (k, l) in locs.iter().take(a.trace_plots).enumerate() {
-        let t = &traces[l.trace];
-        let truth = t.truth("the figure")?;
+    for (k, tr) in tracks.iter().take(a.trace_plots).enumerate() {
+        let truth = traces[tr.trace].pos_m.as_deref().unwrap_or(&[]);
         let path = dir.join(format!("pf_trace{k}.png"));
         let fig = pfplot::PfFigure {
-            title: format!(
-                "{}: online {:.1} m, smoothed {:.1} m, first fix {}",
-                ids[l.trace],
-                l.online.mean_m,
-                l.smoothed.mean_m,
-                l.online
-                    .ttff_s
-                    .map_or("never".into(), |s| format!("{s:.0} s"))
-            ),
+            title: tr.title.clone(),
             floor_image: plan.as_ref(),
             extent_m: pfplot::extent(floor_wh, &floor.walkable, truth),
             walkable: &floor.walkable,
             truth,
-            online: &l.output.online_m,
-            smoothed: &l.output.smoothed_m,
-            clouds: &l.output.snapshots,
+            online: &tr.output.online_m,
+            smoothed: &tr.output.smoothed_m,
+            clouds: &tr.output.snapshots,
         };
         pfplot::draw(&path, &fig)?;
         figures.push(path.display().to_string());
@@ -291,35 +300,21 @@ fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -
     let mut fixes = Vec::with_capacity(test.len());
     for &i in test {
         let t = &traces[i];
-        let stride = (a.cnn_stride / loc.pipeline().decimate.max(1)).max(1);
-        let est = loc.locate_estimates(t, stride)?;
-        let mut f = Vec::with_capacity(est.len());
+        let truth = t.truth("scoring the window fixes")?;
+        let f = trace_window_fixes(loc, t, a)?;
+        // The truth at each window's last sample (times come from `t.t_s`).
         let mut k = 0usize;
-        for fix in est {
-            let (ts, e) = (
-                fix.t_s,
-                fix.estimate().expect("locate_estimates gives covariances"),
-            );
-            // The truth at the window's last sample (times come from `t.t_s`).
-            while k + 1 < t.t_s.len() && t.t_s[k] < ts {
+        for fix in &f {
+            while k + 1 < t.t_s.len() && t.t_s[k] < fix.t_s {
                 k += 1;
             }
-            let p = t.truth("scoring the window fixes")?[k];
-            sum += magcore::geometry::distance(e.pos, p);
+            sum += magcore::geometry::distance(fix.pos_m, truth[k]);
             n += 1;
-            f.push(WindowFix {
-                t_s: ts,
-                pos_m: e.pos,
-                sigma_m: a.cnn_sigma_scale * e.sd_iso_m(),
-            });
         }
         fixes.push(f);
     }
     if n == 0 {
-        return Err(usage(format!(
-            "--model: no test trace is longer than the model's window of {} samples",
-            loc.window().len
-        )));
+        return Err(no_windows(loc));
     }
     Ok(CnnFixes {
         fixes,
@@ -328,32 +323,63 @@ fn window_fixes(loc: &Localizer, traces: &[Trace], test: &[usize], a: &PfArgs) -
     })
 }
 
-/// Writes one row per sample of every test trace.
-fn write_positions(
-    path: &Path,
-    traces: &[Trace],
-    ids: &[String],
-    locs: &[Localization],
-) -> Result<()> {
+/// The usage error of a `--model` whose window is longer than every trace.
+fn no_windows(loc: &Localizer) -> anyhow::Error {
+    usage(format!(
+        "--model: no test trace is longer than the model's window of {} samples",
+        loc.window().len
+    ))
+}
+
+/// The model's window predictions on `t` as particle-filter measurements: a window every
+/// `--cnn-stride` samples, its σ the uncertainty head's times `--cnn-sigma-scale`.
+fn trace_window_fixes(loc: &Localizer, t: &Trace, a: &PfArgs) -> Result<Vec<WindowFix>> {
+    let stride = (a.cnn_stride / loc.pipeline().decimate.max(1)).max(1);
+    loc.locate_estimates(t, stride)?
+        .into_iter()
+        .map(|fix| {
+            let e = fix
+                .estimate()
+                .context("the model gives no covariance for its fixes")?;
+            Ok(WindowFix {
+                t_s: fix.t_s,
+                pos_m: e.pos,
+                sigma_m: a.cnn_sigma_scale * e.sd_iso_m(),
+            })
+        })
+        .collect()
+}
+
+/// Writes one row per sample of every track; the truth and error cells stay empty where
+/// the trace has no ground truth.
+fn write_positions(path: &Path, traces: &[Trace], ids: &[String], tracks: &[Track]) -> Result<()> {
     let mut s = String::from(
         "trace,t_s,x_true,y_true,x_online,y_online,x_smoothed,y_smoothed,error_online_m,error_smoothed_m\n",
     );
-    for l in locs {
-        let t = &traces[l.trace];
-        for (((ts, q), o), m) in t
+    for tr in tracks {
+        let t = &traces[tr.trace];
+        let truth = t.pos_m.as_deref();
+        for (j, ((ts, o), m)) in t
             .t_s
             .iter()
-            .zip(t.pos_m.iter().flatten())
-            .zip(&l.output.online_m)
-            .zip(&l.output.smoothed_m)
+            .zip(&tr.output.online_m)
+            .zip(&tr.output.smoothed_m)
+            .enumerate()
         {
-            let (eo, es) = (
-                magcore::geometry::distance(*o, *q),
-                magcore::geometry::distance(*m, *q),
-            );
+            let (q, e) = match truth.and_then(|v| v.get(j)) {
+                Some(q) => (
+                    format!("{:.3},{:.3}", q[0], q[1]),
+                    format!(
+                        "{:.3},{:.3}",
+                        magcore::geometry::distance(*o, *q),
+                        magcore::geometry::distance(*m, *q)
+                    ),
+                ),
+                None => (",".to_string(), ",".to_string()),
+            };
             s.push_str(&format!(
-                "{},{ts:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{eo:.3},{es:.3}\n",
-                ids[l.trace], q[0], q[1], o[0], o[1], m[0], m[1]
+                "{},{ts:.3},{q},{:.3},{:.3},{:.3},{:.3},{e}\n",
+                ids[tr.trace], o[0], o[1], m[0], m[1]
             ));
         }
     }

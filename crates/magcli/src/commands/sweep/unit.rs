@@ -2,7 +2,7 @@
 //! (`features-arch-rotation-seed-<config hash>`). A unit trains its network (or finds it in the
 //! cache; a killed training resumes from its checkpoint), then evaluates the measurements that
 //! need it and, for an unrotated network of the `axes` scenario, experiment 1. Its result goes
-//! atomically to DIR/units/<name>.json, measurement by measurement, so a unit is idempotent:
+//! atomically to `DIR/units/<name>.json`, measurement by measurement, so a unit is idempotent:
 //! run again, it does only what its result lacks. Both launchers run [`run_unit`]; the rows
 //! are then merged in the plan's order ([`merge`]), so they do not depend on the launcher.
 use std::collections::BTreeMap;
@@ -67,7 +67,7 @@ pub(super) struct Unit {
     axes: bool,
 }
 
-/// What a unit measured (DIR/units/<name>.json).
+/// What a unit measured (`DIR/units/<name>.json`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct UnitResult {

@@ -34,7 +34,7 @@ mod rows;
 pub use clock::{raw_mag_rate_hz, to_traces, waypoint_path_m};
 pub use rows::parse_raw;
 
-/// Units of every ILC trace, as written into [`TraceMeta::units`] (before the raw rate).
+/// Units of every ILC trace, as written into [`TraceMeta::units`](crate::TraceMeta::units) (before the raw rate).
 pub const UNITS: &str = "time=ms accel=m/s2 gyro=rad/s mag=uT pos=m";
 
 /// The `#` header fields the reader uses.

@@ -17,12 +17,12 @@
 //!   |mag| > 1e8, |gt| > 1e9, see [`max_abs`]) is an error naming the file and line.
 //! - Units are detected per trial (time from the median step, accel from the median norm,
 //!   gyro from the 99th percentile norm, mag from the median norm, positions in cm from the
-//!   median speed) and written to [`TraceMeta::units`]; [`UnitOverrides`] fixes any of them.
+//!   median speed) and written to [`TraceMeta::units`](crate::TraceMeta::units); [`UnitOverrides`] fixes any of them.
 //! - Streams are resampled onto one uniform grid over their overlap and split at gaps.
 //!
 //! The reader's jobs, one module each: [`discover`] (file names, trial groups, building and
-//! platform from the path), [`parse`] (one stream file's text), [`units`] (unit detection)
-//! and [`trial`] (one trial's streams -> traces, through the readers' shared segment
+//! platform from the path), [`parse`] (one stream file's text), `units` (unit detection)
+//! and `trial` (one trial's streams -> traces, through the readers' shared segment
 //! assembly). Their public items are re-exported here.
 //!
 //! The GT quaternion's convention is unconfirmed, so it is parsed but not put into

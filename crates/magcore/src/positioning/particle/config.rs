@@ -86,7 +86,7 @@ pub struct ParticleConfig {
     /// localization); `reinit_fraction` still re-seeds uniformly.
     pub start: Option<[f64; 3]>,
     /// Keep the particle positions after every `k`-th step (steps 0, k, 2k, ...) in
-    /// [`FilterOutput::snapshots`], e.g. to draw the cloud; `None` keeps none.
+    /// [`FilterOutput::snapshots`](super::FilterOutput::snapshots), e.g. to draw the cloud; `None` keeps none.
     pub snapshot_every: Option<usize>,
 }
 

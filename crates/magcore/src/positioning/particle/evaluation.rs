@@ -9,6 +9,7 @@ use super::bad_input;
 use super::config::FieldModel;
 use super::config::{OffsetPrior, ParticleConfig, WindowFix};
 use super::filter::{FilterOutput, run};
+use super::trajectory::{TrajectoryMetrics, trajectory_metrics};
 use crate::error::Result;
 use crate::geometry::NearestIndex;
 use crate::gravity::{GravityConfig, estimate_up};
@@ -17,100 +18,10 @@ use crate::positioning::floorplan::WalkableGrid;
 use crate::positioning::gpmap::{GpMap, GpMapConfig, TraceField};
 use crate::positioning::magmap::{MagMap, MagMapConfig, map_features};
 use crate::positioning::pdr::{
-    HeadingCalibration, PdrConfig, calibrate, detect_steps, trace_offset, wrap_pi,
+    HeadingCalibration, PdrConfig, Step, calibrate, detect_steps, trace_offset, wrap_pi,
 };
 use crate::positioning::vector::{map_frame_field, world_field};
 use crate::trace::Trace;
-
-/// Errors of one estimated trajectory.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
-pub struct TrajectoryMetrics {
-    /// Samples scored.
-    pub samples: usize,
-    /// Mean error over all samples, m.
-    pub mean_m: f64,
-    /// Time to first fix: the first sample time t such that the error stays below
-    /// `fix_radius_m` at every sample in [t, t + hold_s], a window that must end inside the
-    /// trace; `None` when that never happens.
-    pub ttff_s: Option<f64>,
-    /// Samples from the first fix on.
-    pub after_fix_samples: usize,
-    /// Mean error over those samples (later divergences included), m.
-    pub after_fix_mean_m: Option<f64>,
-    /// Samples whose true position is "covered" (e.g. within 3 m of a training position).
-    pub covered_samples: usize,
-    /// Mean error over the covered samples, m.
-    pub covered_mean_m: Option<f64>,
-}
-
-/// Scores `pred` against `truth` at times `t_s`; `covered[i]` flags samples for the covered
-/// subset. See [`TrajectoryMetrics`] for the definitions. Errors on mismatched lengths.
-pub fn trajectory_metrics(
-    t_s: &[f64],
-    pred: &[[f64; 2]],
-    truth: &[[f64; 2]],
-    covered: Option<&[bool]>,
-    fix_radius_m: f64,
-    hold_s: f64,
-) -> Result<TrajectoryMetrics> {
-    let n = t_s.len();
-    if pred.len() != n || truth.len() != n || covered.is_some_and(|c| c.len() != n) {
-        return Err(bad_input(format!(
-            "trajectory metrics: {n} times, {} predictions, {} truths",
-            pred.len(),
-            truth.len()
-        )));
-    }
-    let err: Vec<f64> = pred
-        .iter()
-        .zip(truth)
-        .map(|(p, q)| crate::geometry::distance(*p, *q))
-        .collect();
-    let mut m = TrajectoryMetrics {
-        samples: n,
-        ..Default::default()
-    };
-    if n == 0 {
-        return Ok(m);
-    }
-    m.mean_m = err.iter().sum::<f64>() / n as f64;
-    // next_bad[i]: first index >= i whose error is >= the radius (n if none).
-    let mut next_bad = vec![n; n + 1];
-    for i in (0..n).rev() {
-        next_bad[i] = if err[i] >= fix_radius_m {
-            i
-        } else {
-            next_bad[i + 1]
-        };
-    }
-    let t_end = t_s[n - 1];
-    let mut j = 0usize;
-    for i in 0..n {
-        if t_s[i] + hold_s > t_end + 1e-9 {
-            break;
-        }
-        while j < n && t_s[j] <= t_s[i] + hold_s + 1e-9 {
-            j += 1;
-        }
-        // Samples i..j are the window.
-        if next_bad[i] >= j {
-            m.ttff_s = Some(t_s[i]);
-            m.after_fix_samples = n - i;
-            m.after_fix_mean_m = Some(err[i..].iter().sum::<f64>() / (n - i) as f64);
-            break;
-        }
-    }
-    if let Some(c) = covered {
-        let (s, k) = err
-            .iter()
-            .zip(c)
-            .filter(|(_, c)| **c)
-            .fold((0.0, 0usize), |(s, k), (e, _)| (s + e, k + 1));
-        m.covered_samples = k;
-        m.covered_mean_m = (k > 0).then(|| s / k as f64);
-    }
-    Ok(m)
-}
 
 /// Settings of a trajectory-level evaluation ([`evaluate_traces`]): how the floor is learned
 /// from training traces and how test traces are localized and scored.
@@ -374,6 +285,42 @@ impl Floor {
         p
     }
 
+    /// Runs the filter from an unknown start on `trace`, number `k` of the traces being
+    /// localized (its seed is `cfg.particle.seed + k`; the first
+    /// [`EvalConfig::snapshot_traces`] keep snapshots), with `features` its
+    /// [`TraceFeatures`] and `fixes` optional window predictions on it. The trace needs no
+    /// ground truth: this is the production path, [`Floor::localize`] scores it.
+    pub fn track(
+        &self,
+        cfg: &EvalConfig,
+        k: usize,
+        trace: &Trace,
+        features: &TraceFeatures,
+        fixes: Option<&[WindowFix]>,
+    ) -> Result<FilterOutput> {
+        let steps = detect_steps(&cfg.pdr, trace)?;
+        self.track_steps(cfg, k, trace, &steps, features, fixes)
+    }
+
+    /// [`Floor::track`] on the already detected `steps` of `trace`.
+    fn track_steps(
+        &self,
+        cfg: &EvalConfig,
+        k: usize,
+        trace: &Trace,
+        steps: &[Step],
+        features: &TraceFeatures,
+        fixes: Option<&[WindowFix]>,
+    ) -> Result<FilterOutput> {
+        let (map, field, channels) = self.channels_of(cfg, features);
+        let mut pc = self.particle_config(cfg, k, trace, field);
+        if k < cfg.snapshot_traces {
+            let per = cfg.snapshots_per_trace.max(1);
+            pc.snapshot_every = Some(steps.len().div_ceil(per).max(1));
+        }
+        run(&pc, map, &self.walkable, steps, &channels, fixes)
+    }
+
     /// Localizes `traces[i]` for `i` in `test` from an unknown start and scores the online
     /// and smoothed estimates; `progress` is called after each trace.
     ///
@@ -401,22 +348,10 @@ impl Floor {
         let mut out = Vec::with_capacity(test.len());
         for (k, &i) in test.iter().enumerate() {
             let t = &traces[i];
-            let steps = detect_steps(&cfg.pdr, t)?;
-            let (map, field, channels) = self.channels_of(cfg, &features[i]);
-            let mut pc = self.particle_config(cfg, k, t, field);
-            if k < cfg.snapshot_traces {
-                let per = cfg.snapshots_per_trace.max(1);
-                pc.snapshot_every = Some(steps.len().div_ceil(per).max(1));
-            }
-            let output = run(
-                &pc,
-                map,
-                &self.walkable,
-                &steps,
-                &channels,
-                fixes.map(|f| f[k].as_slice()),
-            )?;
             let truth = t.truth("scoring the filter")?;
+            let steps = detect_steps(&cfg.pdr, t)?;
+            let fix = fixes.map(|f| f[k].as_slice());
+            let output = self.track_steps(cfg, k, t, &steps, &features[i], fix)?;
             let covered = self.covered(truth);
             let score = |pred: &[[f64; 2]]| {
                 trajectory_metrics(
@@ -594,28 +529,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn first_fix_needs_the_error_to_stay_small_for_the_hold_time() {
-        let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.1).collect();
-        let truth = vec![[0.0, 0.0]; 100];
-        // Error 10 m, then 1 m from 2 s, a 6 m blip at 3 s, 1 m from 3.1 s on.
-        let pred: Vec<[f64; 2]> = (0..100)
-            .map(|i| match i {
-                0..20 => [10.0, 0.0],
-                30 => [6.0, 0.0],
-                _ => [1.0, 0.0],
-            })
-            .collect();
-        let covered: Vec<bool> = (0..100).map(|i| i >= 50).collect();
-        let m = trajectory_metrics(&t, &pred, &truth, Some(&covered), 5.0, 5.0).unwrap();
-        assert_eq!(m.ttff_s, Some(3.1));
-        assert_eq!(m.after_fix_samples, 69);
-        assert!((m.after_fix_mean_m.unwrap() - 1.0).abs() < 1e-12);
-        assert!((m.covered_mean_m.unwrap() - 1.0).abs() < 1e-12);
-        let m = trajectory_metrics(&t, &pred, &truth, None, 5.0, 20.0).unwrap();
-        assert_eq!(m.ttff_s, None);
-    }
-
-    #[test]
     fn evaluate_traces_localizes_simulated_walks_from_an_unknown_start() {
         let mut sc = crate::synth::Preset::SimCsl.config();
         sc.walks = 14;
@@ -655,6 +568,18 @@ mod tests {
             .sum::<f64>()
             / n as f64;
         assert!((pooled - s.pf_online_mae_m).abs() < 1e-9);
+        // The same walk without its ground truth: `track` gives the estimates `localize`
+        // scored; scoring it is an error that names what needs the truth.
+        let mut blind = traces[11].clone();
+        blind.pos_m = None;
+        let feats = TraceFeatures::compute(&cfg.gravity, &blind).unwrap();
+        let out = floor.track(&cfg, 0, &blind, &feats, None).unwrap();
+        assert_eq!(out.online_m, ev.traces[0].output.online_m);
+        assert_eq!(out.smoothed_m, ev.traces[0].output.smoothed_m);
+        let mut with_blind = traces.clone();
+        with_blind[12] = blind;
+        let err = evaluate_traces(&cfg, &with_blind, &train, &[12], None, |_| {}).unwrap_err();
+        assert!(err.to_string().contains("scoring the filter"), "{err}");
         // Bad index lists are errors, not panics.
         assert!(evaluate_traces(&cfg, &traces, &train, &[], None, |_| {}).is_err());
         assert!(evaluate_traces(&cfg, &traces, &train, &[99], None, |_| {}).is_err());

@@ -368,7 +368,7 @@ pub fn run(
 
 #[cfg(test)]
 mod tests {
-    use super::super::evaluation::{TrajectoryMetrics, trajectory_metrics};
+    use super::super::trajectory::{TrajectoryMetrics, trajectory_metrics};
     use super::*;
     use crate::positioning::magmap::MagMapConfig;
     use crate::positioning::particle::{FieldModel, KldConfig};

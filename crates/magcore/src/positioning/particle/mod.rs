@@ -37,6 +37,7 @@ mod filter;
 mod kld;
 mod likelihood;
 mod smoother;
+mod trajectory;
 
 use crate::error::Error;
 
@@ -47,8 +48,8 @@ fn bad_input(message: String) -> Error {
 
 pub use config::{FieldModel, OffsetPrior, ParticleConfig, WindowFix};
 pub use evaluation::{
-    EvalConfig, EvalSummary, Evaluation, Floor, Localization, TraceFeatures, TrajectoryMetrics,
-    evaluate_traces, trajectory_metrics,
+    EvalConfig, EvalSummary, Evaluation, Floor, Localization, TraceFeatures, evaluate_traces,
 };
 pub use filter::{FilterOutput, run};
 pub use kld::KldConfig;
+pub use trajectory::{TrajectoryMetrics, trajectory_metrics};
