@@ -45,6 +45,21 @@ impl Fix {
         }
     }
 
+    /// The positions of `fixes` as an `[n, 2]` array (x, y in m), the layout NumPy and
+    /// PyTorch users hand on (the windows and targets are
+    /// [`magcore::SequenceSet::windows_array`] and `targets_array`).
+    ///
+    /// ```
+    /// use magnet_model::Fix;
+    /// let f = |t_s, x, y| Fix { t_s, pos_m: [x, y], cov_m2: None };
+    /// let a = Fix::positions_array(&[f(1.0, 2.0, 3.0), f(2.0, 4.0, 5.0)]);
+    /// assert_eq!(a.shape(), [2, 2]);
+    /// assert_eq!(a[[1, 0]], 4.0);
+    /// ```
+    pub fn positions_array(fixes: &[Fix]) -> ndarray::Array2<f64> {
+        ndarray::Array2::from_shape_fn((fixes.len(), 2), |(i, j)| fixes[i].pos_m[j])
+    }
+
     /// The position with its uncertainty, when the fix has a covariance.
     ///
     /// ```
