@@ -131,7 +131,7 @@ pub fn load(src: &DataArgs) -> Result<Loaded> {
     match (src.building.as_deref(), src.data.as_deref()) {
         (Some(b), None) if MAGPIE_BUILDINGS.contains(&b) => {
             let dir = magpie_copy(b, src.magpie_dir.as_deref())?;
-            load_path(&dir, Some(b), fmt)
+            load_path("--data", &dir, Some(b), fmt)
         }
         (Some(b), None) => {
             let (traces, fingerprint) = synth_traces(b, None, &data_dir(src.data_dir.as_deref()))?;
@@ -144,16 +144,17 @@ pub fn load(src: &DataArgs) -> Result<Loaded> {
                 manifest: None,
             })
         }
-        (b, Some(path)) => load_path(path, b, fmt),
+        (b, Some(path)) => load_path("--data", path, b, fmt),
         (None, None) => Err(usage("give --building NAME or --data PATH")),
     }
 }
 
-/// Loads a prep cache or reads a data set, keeping only `building`'s traces when given.
-pub fn load_path(path: &Path, building: Option<&str>, fmt: Format) -> Result<Loaded> {
+/// Loads a prep cache or reads a data set, keeping only `building`'s traces when given;
+/// `flag` names the option the path came from in the error of a missing path.
+pub fn load_path(flag: &str, path: &Path, building: Option<&str>, fmt: Format) -> Result<Loaded> {
     if !path.exists() {
         return Err(usage(format!(
-            "--data {}: no such file or directory",
+            "{flag} {}: no such file or directory",
             path.display()
         )));
     }

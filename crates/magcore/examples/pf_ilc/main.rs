@@ -42,10 +42,7 @@ type Prepared = TraceFeatures;
 fn evaluate(name: &str, traces: &[Trace], particles: usize) -> magcore::Result<()> {
     let t_start = Instant::now();
     let split = Split::by_fraction(traces.len(), 0.7, 0.0, 0)?;
-    let prepared: Vec<Prepared> = traces
-        .iter()
-        .map(|t| TraceFeatures::compute(&GravityConfig::default(), t))
-        .collect::<magcore::Result<_>>()?;
+    let prepared: Vec<Prepared> = TraceFeatures::compute_all(&GravityConfig::default(), traces)?;
     let base = base_config(particles);
     let t_map = Instant::now();
     let floor = Floor::build(&base, traces, &prepared, &split.train)?;

@@ -24,13 +24,7 @@ pub fn run(
     cfg: &EvalConfig,
     dir: &Path,
 ) -> Result<()> {
-    if !rec.exists() {
-        return Err(usage(format!(
-            "--recording {}: no such file or directory",
-            rec.display()
-        )));
-    }
-    let recording = data::load_path(rec, None, Format::Auto)?;
+    let recording = data::load_path("--recording", rec, None, Format::Auto)?;
     let mut ids = loaded.ids();
     let train: Vec<usize> = match &a.split {
         Some(s) => loaded.split(&s.parse()?, &ids, a.seed)?.train,
@@ -59,10 +53,7 @@ pub fn run(
     )?;
 
     let started = Instant::now();
-    let features = traces
-        .iter()
-        .map(|t| TraceFeatures::compute(&cfg.gravity, t))
-        .collect::<magcore::Result<Vec<_>>>()?;
+    let features = TraceFeatures::compute_all(&cfg.gravity, &traces)?;
     let floor = Floor::build(cfg, &traces, &features, &train)?;
     let mut outputs = Vec::with_capacity(rec_idx.len());
     for (k, &i) in rec_idx.iter().enumerate() {
@@ -86,13 +77,8 @@ pub fn run(
     let figures = draw_traces(a, dir, &traces, &rec_idx, &floor, &tracks)?;
     let samples: usize = outputs.iter().map(|o| o.online_m.len()).sum();
     let with_truth = rec_idx.iter().filter(|&&i| traces[i].has_truth()).count();
-    let mut m = metrics(
-        a,
-        rec,
-        &outputs,
-        [rec_idx.len(), with_truth, train.len()],
-        seconds,
-    );
+    let counts = [rec_idx.len(), with_truth, train.len(), samples];
+    let mut m = metrics(a, rec, &outputs, counts, seconds);
     m["figures"] = json!(figures);
     m["out"] = json!(dir.display().to_string());
     rundir::write_json(&dir.join("pf_metrics.json"), &m)?;
@@ -115,20 +101,20 @@ pub fn run(
 }
 
 /// pf_metrics.json of a recording: what ran and where the tracks end (nothing is scored).
-/// `counts` are the recording's traces, those of them with ground truth, and the floor's
-/// training traces.
+/// `counts` are the recording's traces, those of them with ground truth, the floor's
+/// training traces and the samples localized.
 fn metrics(
     a: &PfArgs,
     rec: &Path,
     outputs: &[FilterOutput],
-    [traces, with_truth, map_traces]: [usize; 3],
+    [traces, with_truth, map_traces, samples]: [usize; 4],
     seconds: f64,
 ) -> serde_json::Value {
     json!({
         "scored": false,
         "recording": rec.display().to_string(),
         "recording_traces": traces,
-        "samples": outputs.iter().map(|o| o.online_m.len()).sum::<usize>(),
+        "samples": samples,
         "with_truth": with_truth,
         "final_online_m": outputs.iter().map(|o| o.online_m.last()).collect::<Vec<_>>(),
         "final_smoothed_m": outputs.iter().map(|o| o.smoothed_m.last()).collect::<Vec<_>>(),

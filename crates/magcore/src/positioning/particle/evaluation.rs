@@ -125,6 +125,11 @@ impl TraceFeatures {
             world: world_field(trace),
         })
     }
+
+    /// [`TraceFeatures::compute`] of every trace, in order.
+    pub fn compute_all(gravity: &GravityConfig, traces: &[Trace]) -> Result<Vec<TraceFeatures>> {
+        traces.iter().map(|t| Self::compute(gravity, t)).collect()
+    }
 }
 
 /// What the training traces give the filter: map, walkable area, coverage and PDR calibration.
@@ -515,10 +520,7 @@ pub fn evaluate_traces(
     fixes: Option<&[Vec<WindowFix>]>,
     progress: impl FnMut(&Localization),
 ) -> Result<(Floor, Evaluation)> {
-    let features = traces
-        .iter()
-        .map(|t| TraceFeatures::compute(&cfg.gravity, t))
-        .collect::<Result<Vec<_>>>()?;
+    let features = TraceFeatures::compute_all(&cfg.gravity, traces)?;
     let floor = Floor::build(cfg, traces, &features, train)?;
     let ev = floor.localize(cfg, traces, &features, test, fixes, progress)?;
     Ok((floor, ev))
