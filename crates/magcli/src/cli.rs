@@ -427,6 +427,10 @@ pub struct BenchArgs {
     /// burn Conv1d) or burn (burn's Conv1d).
     #[arg(long, value_name = "dilated|sparse|burn", default_value = "dilated")]
     pub conv: String,
+    /// Order of the sums: fast (this CPU's fastest kernels) or reproducible (one fixed
+    /// order on every machine; with the dilated convolution).
+    #[arg(long, value_name = "fast|reproducible", default_value = "fast")]
+    pub numerics: String,
     /// Print one JSON line (the peer-bench format).
     #[arg(long)]
     pub json: bool,

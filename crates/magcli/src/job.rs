@@ -160,6 +160,11 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
             stride: f.stride.unwrap_or(d.window.stride),
         },
         rotation_redraw: f.redraw_rotation.unwrap_or(d.rotation_redraw),
+        epoch_stride: match f.epoch_stride {
+            Some(0) => None,
+            Some(n) => Some(n),
+            None => d.epoch_stride,
+        },
         max_train_windows: f.max_train_windows.or(d.max_train_windows),
         max_val_windows: f.max_val_windows.or(d.max_val_windows),
         ..d
@@ -188,6 +193,9 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
     }
     if let Some(a) = &f.augment {
         t.augment = parse("--augment", a)?;
+    }
+    if let Some(n) = &f.numerics {
+        t.numerics = parse("--numerics", n)?;
     }
     t.check().map_err(|e| usage(e.to_string()))?;
     Ok(t)

@@ -114,6 +114,22 @@ pub struct TrainSettings {
         "Window stride of the training windows in samples [default: {}]",
         TrainConfig::DEFAULT_WINDOW.stride))]
     pub stride: Option<usize>,
+    /// Training windows drawn anew every epoch, N samples apart from a random offset per
+    /// trace (80 with --stride 20: a quarter of the windows per epoch, every start sample
+    /// over the run); 0 = the fixed --stride grid every epoch. Validation and test keep
+    /// --stride.
+    #[arg(long, value_name = "N", help = format!(
+        "Training windows drawn anew every epoch, N samples apart from a random offset per \
+         trace (80 with --stride 20: a quarter of the windows per epoch, every start sample \
+         over the run); 0 = the fixed --stride grid every epoch; validation and test keep \
+         --stride [default: {}]",
+        TrainConfig::DEFAULT_EPOCH_STRIDE.map_or(0, |n| n)))]
+    pub epoch_stride: Option<usize>,
+    /// Order of the network's sums: fast (this CPU's fastest kernels; a figure repeats to
+    /// the digit on one machine) or reproducible (one fixed order: the same figures on every
+    /// x86-64 machine, slower) [default: fast].
+    #[arg(long, value_name = "fast|reproducible")]
+    pub numerics: Option<String>,
     /// Longer context: average the features over blocks of N samples before windowing
     /// (5: 10 Hz, a 200-sample window spans 20 s; window, stride and test stride then
     /// count blocks) [default: 1, the paper's 50 Hz].

@@ -142,6 +142,41 @@ impl SequenceSet {
         out
     }
 
+    /// The windows of every trace on the grid of `cfg.stride` shifted by a random offset in
+    /// `0..cfg.stride` per trace, drawn from `rng` in trace order: one epoch's draw when
+    /// the training windows move every epoch (over many draws every start sample occurs,
+    /// where [`SequenceSet::windows`] always starts at sample 0).
+    ///
+    /// ```
+    /// use magcore::{FeatureMatrix, SequenceSet, WindowConfig};
+    /// use rand::SeedableRng;
+    /// let mut set = SequenceSet::default();
+    /// let f = FeatureMatrix { channels: 1, n_samples: 100, data: vec![0.0; 100] };
+    /// set.push("t", f, None).unwrap();
+    /// let cfg = WindowConfig { len: 20, stride: 40 };
+    /// let w = set.windows_shifted(cfg, &mut rand_pcg::Pcg64Mcg::seed_from_u64(1));
+    /// let offset = w[0].end + 1 - 20;
+    /// assert!(offset < 40 && w.len() == (100 - offset - 20) / 40 + 1);
+    /// assert!(w.windows(2).all(|p| p[1].end - p[0].end == 40));
+    /// ```
+    pub fn windows_shifted(
+        &self,
+        cfg: WindowConfig,
+        rng: &mut impl rand::RngExt,
+    ) -> Vec<WindowRef> {
+        let stride = cfg.stride.max(1);
+        let mut out = Vec::new();
+        for (trace, f) in self.features.iter().enumerate() {
+            let offset = rng.random_range(0..stride);
+            let rest = f.n_samples.saturating_sub(offset);
+            out.extend(cfg.ends(rest).map(|end| WindowRef {
+                trace,
+                end: end + offset,
+            }));
+        }
+        out
+    }
+
     /// Whether every trace of the set has ground-truth positions.
     pub fn has_truth(&self) -> bool {
         self.positions.iter().all(Option::is_some)
@@ -223,6 +258,37 @@ mod tests {
                 .unwrap();
         }
         s
+    }
+
+    #[test]
+    fn shifted_windows_stay_inside_their_trace_and_cover_every_offset() {
+        use rand::SeedableRng;
+        let s = set();
+        let cfg = WindowConfig { len: 4, stride: 3 };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let mut starts = std::collections::BTreeSet::new();
+        for _ in 0..50 {
+            let w = s.windows_shifted(cfg, &mut rng);
+            for r in &w {
+                assert!(r.end + 1 >= 4 && r.end < s.features[r.trace].n_samples);
+                starts.insert((r.trace, (r.end + 1 - 4) % 3));
+            }
+            // every window that fits after the offset: none missing at the end
+            for t in 0..s.len() {
+                let last = w
+                    .iter()
+                    .filter(|r| r.trace == t)
+                    .map(|r| r.end)
+                    .max()
+                    .unwrap();
+                assert!(last + 3 >= s.features[t].n_samples);
+            }
+        }
+        assert_eq!(
+            starts.len(),
+            6,
+            "every offset of both traces occurs: {starts:?}"
+        );
     }
 
     #[test]

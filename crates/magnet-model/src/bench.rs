@@ -30,6 +30,7 @@ use serde::Serialize;
 
 use crate::conv::{ConvImpl, SameConv1d};
 use crate::magnet::{MagNet, MagNetConfig, layer_table};
+use crate::numerics::Numerics;
 
 /// Layer shapes of a MagNet variant.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -77,6 +78,8 @@ pub struct BenchReport {
     pub implementation: String,
     /// Conv implementation used.
     pub conv: ConvImpl,
+    /// Order of the sums (`fast` or `reproducible`).
+    pub numerics: Numerics,
     /// Model name ("s", "xl", ...).
     pub model: String,
     /// Input channels.
@@ -169,13 +172,14 @@ pub fn bench_magnet(
     channels: usize,
     window: usize,
     imp: ConvImpl,
+    numerics: Numerics,
     seconds: f64,
     warmup: f64,
 ) -> BenchReport {
     let device = Device::flex().autodiff();
     device.seed(0);
     let mut rng = Pcg64Mcg::seed_from_u64(0);
-    let mut model = arch.init(channels, imp, &device);
+    let mut model = arch.init(channels, imp, &device).with_numerics(numerics);
     let params = model.num_params();
 
     let infer = model.valid();
@@ -184,7 +188,7 @@ pub fn bench_magnet(
         let _ = infer.forward(x1.clone()).into_data();
     });
     let b1 = match crate::dilated::plan::MagNetPlan::new(&infer, window) {
-        Ok(mut plan) if imp == ConvImpl::Dilated => {
+        Ok(mut plan) if imp == ConvImpl::Dilated && numerics == Numerics::Fast => {
             let x: Vec<f32> = x1
                 .clone()
                 .into_data()
@@ -222,6 +226,7 @@ pub fn bench_magnet(
     let infer_b256 = 256.0 / b256;
     let train = 64.0 / step;
     let simd = match crate::dilated::gemm::gemm_kernel() {
+        _ if numerics == Numerics::Reproducible => "portable",
         crate::dilated::gemm::GemmKernel::Portable if imp == ConvImpl::Dilated => "portable",
         _ => crate::dilated::gemm::simd_level(),
     };
@@ -234,6 +239,7 @@ pub fn bench_magnet(
         fma_peak_gflops: crate::dilated::gemm::fma_peak_gflops(threads(), 0.5),
         simd: simd.to_string(),
         conv: imp,
+        numerics,
         model: arch.name.clone(),
         channels,
         window,
@@ -345,7 +351,7 @@ mod tests {
     #[test]
     fn bench_gives_positive_figures() {
         let s = MagNetArch::preset("s").expect("preset");
-        let r = bench_magnet(&s, 2, 50, ConvImpl::Dilated, 0.0, 0.0);
+        let r = bench_magnet(&s, 2, 50, ConvImpl::Dilated, Numerics::Fast, 0.0, 0.0);
         assert!(r.infer_b1_ms > 0.0 && r.infer_b256_samples_per_s > 0.0);
         assert!(r.train_b64_samples_per_s > 0.0);
     }
@@ -443,6 +449,7 @@ mod tests {
                     2,
                     200,
                     imp,
+                    Numerics::Fast,
                     secs,
                     1.0,
                 );

@@ -31,6 +31,9 @@ use burn::tensor::module::conv1d;
 use burn::tensor::ops::{ConvOptions, PadMode};
 use serde::{Deserialize, Serialize};
 
+use crate::dilated::gemm::{GemmKernel, gemm_kernel};
+use crate::numerics::Numerics;
+
 /// Which implementation [`SameConv1d::forward`] uses; both give the same result.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -109,6 +112,7 @@ impl SameConv1dConfig {
             kernel: self.kernel,
             dilation: self.dilation,
             imp: self.imp,
+            numerics: Numerics::Fast,
         }
     }
 }
@@ -127,6 +131,11 @@ pub struct SameConv1d {
     /// Implementation used by `forward` (not part of the record).
     #[module(skip)]
     pub imp: ConvImpl,
+    /// Order of the sums of [`ConvImpl::Dilated`]: its products on the `gemm` crate
+    /// (`Fast`) or on the portable fixed-order kernel (`Reproducible`; not part of the
+    /// record).
+    #[module(skip)]
+    pub numerics: Numerics,
 }
 
 /// PyTorch 'same' padding (left, right) for kernel `k`, dilation `d`.
@@ -183,13 +192,24 @@ impl SameConv1d {
             && crate::dilated::op::supports(self.weight.val().dtype())
     }
 
+    /// Returns a copy of the layer summing in the order of `numerics` (same parameters).
+    pub fn with_numerics(mut self, numerics: Numerics) -> Self {
+        self.numerics = numerics;
+        self
+    }
+
     fn forward_dilated(&self, x: Tensor<3>, relu: bool) -> Tensor<3> {
+        let kernel = match self.numerics {
+            Numerics::Fast => gemm_kernel(),
+            Numerics::Reproducible => GemmKernel::Portable,
+        };
         crate::dilated::op::dilated_conv1d(
             x,
             self.weight.val(),
             self.bias.val(),
             self.dilation,
             relu,
+            kernel,
         )
     }
 
@@ -354,6 +374,7 @@ mod tests {
             kernel: k,
             dilation: d,
             imp: ConvImpl::Burn,
+            numerics: Numerics::Fast,
         }
     }
 
@@ -366,6 +387,7 @@ mod tests {
             kernel: k,
             dilation: d,
             imp,
+            numerics: Numerics::Fast,
         };
         let x: Vec<f32> = (0..10).map(|i| i as f32).collect();
         let x = Tensor::<3>::from_data(TensorData::new(x, [1, 1, 10]), &device);

@@ -15,6 +15,7 @@ use crate::artifact::{self, ArtifactConfig};
 use crate::conv::ConvImpl;
 use crate::error::{ModelError, Result};
 use crate::network::Network;
+use crate::numerics::Numerics;
 use crate::uncertainty::{Estimate, HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 
 /// Windows per forward call in batched prediction.
@@ -249,7 +250,10 @@ impl Localizer {
     /// computing with [`ConvImpl::Dilated`].
     pub(crate) fn plan(&self) -> Option<crate::dilated::plan::MagNetPlan> {
         match &self.network {
-            Network::MagNet(n) if n.convs.iter().all(|c| c.imp == ConvImpl::Dilated) => {
+            Network::MagNet(n)
+                if n.numerics == Numerics::Fast
+                    && n.convs.iter().all(|c| c.imp == ConvImpl::Dilated) =>
+            {
                 crate::dilated::plan::MagNetPlan::new(n, self.config.window.len).ok()
             }
             _ => None,

@@ -8,6 +8,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::conv::{ConvImpl, SameConv1d, SameConv1dConfig};
+use crate::numerics::Numerics;
 
 /// One convolution layer of the table: `filters` outputs, kernel size, dilation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -57,6 +58,10 @@ pub struct MagNetConfig {
     /// Convolution implementation (an execution choice; both give the same result).
     #[config(default = "ConvImpl::default()")]
     pub imp: ConvImpl,
+    /// Order of the sums ([`Numerics`]): the CPU's fastest kernels, or one fixed order on
+    /// every machine (the dilated convolution and the head of [`crate::fixed_order`]).
+    #[config(default = "Numerics::Fast")]
+    pub numerics: Numerics,
 }
 
 impl PartialEq for MagNetConfig {
@@ -141,7 +146,9 @@ impl MagNetConfig {
             relu: Relu::new(),
             dense: LinearConfig::new(cin, self.hidden).init(device),
             out: LinearConfig::new(self.hidden, 2).init(device),
+            numerics: Numerics::Fast,
         }
+        .with_numerics(self.numerics)
     }
 }
 
@@ -156,12 +163,20 @@ pub struct MagNet {
     pub dense: Linear,
     /// Output layer: normalized (x, y).
     pub out: Linear,
+    /// Order of the sums (not part of the record).
+    #[module(skip)]
+    pub numerics: Numerics,
 }
 
 impl MagNet {
     /// `[batch, channels, time]` -> `[batch, 2]` (normalized position at the last sample).
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
-        self.out.forward(self.embed(x)) // [b, 2]
+        self.output(self.embed(x)) // [b, 2]
+    }
+
+    /// `[batch, hidden]` activations of [`MagNet::embed`] -> `[batch, 2]`: the output layer.
+    pub fn output(&self, h: Tensor<2>) -> Tensor<2> {
+        self.dense_layer(&self.out, h)
     }
 
     /// `[batch, channels, time]` -> `[batch, hidden]`: the activations of the hidden dense
@@ -171,14 +186,38 @@ impl MagNet {
         for conv in &self.convs {
             h = conv.forward_relu(h); // [b, filters, t], ReLU fused where the impl can
         }
-        let [b, c, _] = h.dims();
-        let h = h.mean_dim(2).reshape([b, c]); // [b, c_last]
-        self.relu.forward(self.dense.forward(h)) // [b, hidden]
+        let h = match self.numerics {
+            Numerics::Fast => {
+                let [b, c, _] = h.dims();
+                h.mean_dim(2).reshape([b, c])
+            }
+            Numerics::Reproducible => crate::fixed_order::time_mean(h),
+        }; // [b, c_last]
+        self.relu.forward(self.dense_layer(&self.dense, h)) // [b, hidden]
+    }
+
+    /// `layer(x)`, summed in the order of [`MagNet::numerics`].
+    fn dense_layer(&self, layer: &Linear, x: Tensor<2>) -> Tensor<2> {
+        match self.numerics {
+            Numerics::Fast => layer.forward(x),
+            Numerics::Reproducible => crate::fixed_order::linear(layer, x),
+        }
     }
 
     /// The same network computing its convolutions with `imp`.
     pub fn with_conv_impl(mut self, imp: ConvImpl) -> Self {
         self.convs = self.convs.into_iter().map(|c| c.with_imp(imp)).collect();
+        self
+    }
+
+    /// The same network summing in the order of `numerics` (its convolutions too).
+    pub fn with_numerics(mut self, numerics: Numerics) -> Self {
+        self.numerics = numerics;
+        self.convs = self
+            .convs
+            .into_iter()
+            .map(|c| c.with_numerics(numerics))
+            .collect();
         self
     }
 }

@@ -14,6 +14,7 @@ use crate::baselines::{LstmRegressor, LstmRegressorConfig, cnn_layers};
 use crate::conv::ConvImpl;
 use crate::error::{ModelError, Result};
 use crate::magnet::{ConvLayer, MagNet, MagNetConfig};
+use crate::numerics::Numerics;
 
 /// Network architecture chosen by the user.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -180,7 +181,7 @@ impl Network {
         let (h, out) = match self {
             Network::MagNet(n) => {
                 let h = n.embed(x);
-                (h.clone(), n.out.forward(h))
+                (h.clone(), n.output(h))
             }
             Network::Lstm(n) => {
                 let h = n.embed(x);
@@ -195,6 +196,15 @@ impl Network {
         match self {
             Network::MagNet(n) => Network::MagNet(n.with_conv_impl(imp)),
             other => other,
+        }
+    }
+
+    /// The order of the sums of this network: [`Numerics::Fast`] for an LSTM (burn's own
+    /// kernels only).
+    pub fn numerics(&self) -> Numerics {
+        match self {
+            Network::MagNet(n) => n.numerics,
+            Network::Lstm(_) => Numerics::Fast,
         }
     }
 }

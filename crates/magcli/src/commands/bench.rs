@@ -49,7 +49,18 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             "--channels and --window must be positive, --seconds and --warmup >= 0",
         ));
     }
-    let r = bench_magnet(&arch, a.channels, a.window, imp, a.seconds, a.warmup);
+    let numerics: magnet_model::Numerics = a
+        .numerics
+        .parse()
+        .map_err(|e| usage(format!("--numerics: {e}")))?;
+    if numerics == magnet_model::Numerics::Reproducible && imp != ConvImpl::Dilated {
+        return Err(usage(
+            "--numerics reproducible runs with --conv dilated only",
+        ));
+    }
+    let r = bench_magnet(
+        &arch, a.channels, a.window, imp, numerics, a.seconds, a.warmup,
+    );
     let mut v = serde_json::to_value(&r)?;
     if let Some(o) = v.as_object_mut() {
         o.insert("magloc_version".into(), env!("CARGO_PKG_VERSION").into());

@@ -189,6 +189,51 @@ fn train_writes_a_complete_run_directory() {
     assert!(rec["seed"].is_u64());
 }
 
+/// `--numerics reproducible` and `--epoch-stride` are recorded in the run (train.json, and
+/// the network's config.json, from which eval computes in the same mode); two runs write
+/// the same weights, and eval gives the training's test figure.
+#[test]
+fn reproducible_numerics_and_moving_windows_are_recorded_and_repeat() {
+    let cfg = write_file(
+        shared_dir(),
+        "repro.toml",
+        "epochs = 2\nbatch_size = 32\nepoch_stride = 400\ntest_stride = 200\n\
+         [[layers]]\nfilters = 4\nkernel = 3\ndilation = 1\n",
+    );
+    let train = |name: &str| {
+        let run = shared_dir().join(name);
+        let m = ok_json(
+            magcli()
+                .args(
+                    "train --building sim-csl --features raw --json --numerics reproducible"
+                        .split(' '),
+                )
+                .args(["--config"])
+                .arg(&cfg)
+                .arg("--out")
+                .arg(&run),
+        );
+        (run, m)
+    };
+    let ((a, ma), (b, mb)) = (train("repro-a"), train("repro-b"));
+    assert_eq!(ma["test_mae_m"], mb["test_mae_m"], "{ma} / {mb}");
+    let bytes = |run: &PathBuf| std::fs::read(run.join("weights.bpk")).unwrap();
+    assert!(bytes(&a) == bytes(&b), "weights.bpk differ");
+    let json = |run: &PathBuf, f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(run.join(f)).unwrap()).unwrap()
+    };
+    let t = json(&a, "train.json");
+    assert_eq!(
+        (t["numerics"].as_str(), t["epoch_stride"].as_u64()),
+        (Some("reproducible"), Some(400)),
+        "{t}"
+    );
+    let c = json(&a, "config.json");
+    assert_eq!(c["network"]["numerics"], "reproducible", "{c}");
+    let e = ok_json(magcli().args(["eval", "--json", "--model"]).arg(&a));
+    assert_eq!(e["test_mae_m"], ma["test_mae_m"], "eval {e} / train {ma}");
+}
+
 #[test]
 fn eval_reports_metrics_and_rejects_feature_mismatch() {
     let run = tiny_run();

@@ -13,7 +13,8 @@
 //!
 //! This is the only module of the crate with `unsafe`: the call into `gemm` (whose API
 //! takes raw pointers; every bound is checked on the slices before the call) and the calls
-//! of the FMA loops compiled for a CPU feature (made only after detecting the feature).
+//! of the FMA loops and of the portable kernel's AVX2 build, compiled for a CPU feature (made
+//! only after detecting the feature).
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -192,19 +193,74 @@ fn simd(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
     }
 }
 
-fn portable(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+/// Whether [`portable`] may run its AVX2 build (tests turn it off to check that both builds
+/// give the same bits).
+static PORTABLE_AVX2: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Lets the portable kernel use its AVX2 build where the CPU has AVX2 (`true`, the default)
+/// or keeps it on the baseline x86-64 build (`false`). Both compute every sum in the same
+/// order with the same operations, so they give the same bits; only the speed differs.
+pub fn set_portable_avx2(allowed: bool) {
+    PORTABLE_AVX2.store(allowed, Ordering::Relaxed);
+}
+
+/// Partial sums of a dot product in [`portable`]: a fixed number, whatever the CPU, so
+/// the order of the additions is the same everywhere (one AVX2 register holds them all).
+const DOT_LANES: usize = 8;
+
+/// The portable kernel: plain Rust loops whose every sum has one order fixed here, never
+/// the compiler's or the CPU's. Products are not fused into FMAs (Rust never contracts
+/// `a * b + c`), and vectorization happens only across independent outputs (or the fixed
+/// [`DOT_LANES`] partial sums), so the AVX2 build and the baseline build agree bit for bit.
+fn portable(size: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    if PORTABLE_AVX2.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (just detected), the only requirement of the call.
+        #[allow(unsafe_code)]
+        unsafe {
+            portable_avx2(size, dst, a, b)
+        };
+        return;
+    }
+    portable_body(size, dst, a, b);
+}
+
+/// [`portable_body`] compiled for AVX2 (8-lane vectors across outputs).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn portable_avx2(size: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+    portable_body(size, dst, a, b);
+}
+
+#[inline(always)]
+fn portable_body(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
     let MatMut {
         data: dst,
         rs: dst_rs,
         cs: dst_cs,
     } = dst;
     if a.cs == 1 && b.rs == 1 {
-        // Both operands contiguous along k (the weight gradient): dot products.
+        // Both operands contiguous along k (the weight gradient): dot products, each in
+        // DOT_LANES partial sums over k (lane l takes k ≡ l mod DOT_LANES), added in lane
+        // order, then the tail in order.
+        let full = k - k % DOT_LANES;
         for i in 0..m {
             let arow = &a.data[i * a.rs..i * a.rs + k];
             for j in 0..n {
                 let bcol = &b.data[j * b.cs..j * b.cs + k];
-                let dot: f32 = arow.iter().zip(bcol).map(|(u, v)| u * v).sum();
+                let mut part = [0.0f32; DOT_LANES];
+                for (ua, vb) in arow[..full]
+                    .chunks_exact(DOT_LANES)
+                    .zip(bcol[..full].chunks_exact(DOT_LANES))
+                {
+                    for l in 0..DOT_LANES {
+                        part[l] += ua[l] * vb[l];
+                    }
+                }
+                let mut dot = part.iter().fold(0.0f32, |s, &v| s + v);
+                for p in full..k {
+                    dot += arow[p] * bcol[p];
+                }
                 dst[i * dst_rs + j * dst_cs] += dot;
             }
         }

@@ -16,20 +16,22 @@ use burn::backend::{Autodiff, Backend, Dispatch, Flex, TensorMetadata, backend_e
 use burn::prelude::*;
 use burn::tensor::DType;
 
-use super::gemm::gemm_kernel;
+use super::gemm::GemmKernel;
 use super::{ConvDims, backward, forward};
 
 /// Backends that run the exact-taps convolution.
 #[backend_extension(Flex, Autodiff)]
 pub trait DilatedConvBackend: Backend {
     /// `relu?(conv(x, weight) + bias)`: `x` `[batch, cin, W]`, `weight` `[cout, cin, k]`,
-    /// `bias` `[cout]` -> `[batch, cout, W]`, PyTorch 'same' padding, dilation `dilation`.
+    /// `bias` `[cout]` -> `[batch, cout, W]`, PyTorch 'same' padding, dilation `dilation`;
+    /// the matrix products (forward and backward) on `kernel`.
     fn dilated_conv1d(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         dilation: usize,
         relu: bool,
+        kernel: GemmKernel,
     ) -> FloatTensor<Self>;
 }
 
@@ -41,6 +43,7 @@ pub fn dilated_conv1d(
     bias: Tensor<1>,
     dilation: usize,
     relu: bool,
+    kernel: GemmKernel,
 ) -> Tensor<3> {
     Tensor::from_dispatch(<Dispatch as DilatedConvBackend>::dilated_conv1d(
         x.into_dispatch(),
@@ -48,6 +51,7 @@ pub fn dilated_conv1d(
         bias.into_dispatch(),
         dilation,
         relu,
+        kernel,
     ))
 }
 
@@ -84,12 +88,13 @@ fn flex_forward(
     bias: &FlexTensor,
     dilation: usize,
     relu: bool,
+    kernel: GemmKernel,
 ) -> FlexTensor {
     let dims = dims_of(x, weight, dilation);
     let (x, weight, bias) = (contiguous(x), contiguous(weight), contiguous(bias));
     let mut y = vec![0.0f32; dims.batch * dims.cout * dims.width];
     forward(
-        gemm_kernel(),
+        kernel,
         dims,
         f32s(&x),
         f32s(&weight),
@@ -107,8 +112,9 @@ impl DilatedConvBackend for Flex {
         bias: FloatTensor<Self>,
         dilation: usize,
         relu: bool,
+        kernel: GemmKernel,
     ) -> FloatTensor<Self> {
-        flex_forward(&x, &weight, &bias, dilation, relu)
+        flex_forward(&x, &weight, &bias, dilation, relu, kernel)
     }
 }
 
@@ -116,7 +122,8 @@ impl DilatedConvBackend for Flex {
 #[derive(Debug)]
 struct DilatedConvBackward;
 
-/// What the backward needs: input, weight, output (for the ReLU mask), dilation, ReLU.
+/// What the backward needs: input, weight, output (for the ReLU mask), dilation, ReLU,
+/// the kernel of the products.
 #[derive(Clone, Debug)]
 struct State {
     x: FlexTensor,
@@ -124,6 +131,7 @@ struct State {
     y: FlexTensor,
     dilation: usize,
     relu: bool,
+    kernel: GemmKernel,
 }
 
 impl Backward<Flex, 3> for DilatedConvBackward {
@@ -135,7 +143,7 @@ impl Backward<Flex, 3> for DilatedConvBackward {
         let s = ops.state;
         let dims = dims_of(&s.x, &s.weight, s.dilation);
         let g = backward(
-            gemm_kernel(),
+            s.kernel,
             dims,
             f32s(&s.x),
             f32s(&s.weight),
@@ -164,6 +172,7 @@ impl<C: CheckpointStrategy> DilatedConvBackend for Autodiff<Flex, C> {
         bias: FloatTensor<Self>,
         dilation: usize,
         relu: bool,
+        kernel: GemmKernel,
     ) -> FloatTensor<Self> {
         let prep = DilatedConvBackward
             .prepare::<C>([x.node(), weight.node(), bias.node()])
@@ -171,7 +180,7 @@ impl<C: CheckpointStrategy> DilatedConvBackend for Autodiff<Flex, C> {
             .stateful();
         let xp = contiguous(x.primitive());
         let wp = contiguous(weight.primitive());
-        let y = flex_forward(&xp, &wp, bias.primitive(), dilation, relu);
+        let y = flex_forward(&xp, &wp, bias.primitive(), dilation, relu, kernel);
         match prep {
             OpsKind::Tracked(prep) => {
                 let state = State {
@@ -180,6 +189,7 @@ impl<C: CheckpointStrategy> DilatedConvBackend for Autodiff<Flex, C> {
                     y: y.clone(),
                     dilation,
                     relu,
+                    kernel,
                 };
                 prep.finish(state, y)
             }

@@ -12,6 +12,7 @@ use crate::conv::ConvImpl;
 use crate::error::{ModelError, Result};
 use crate::magnet::ConvLayer;
 use crate::network::Arch;
+use crate::numerics::Numerics;
 
 /// Training loss on the normalized (x, y).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -93,6 +94,9 @@ impl TrainConfig {
         len: 200,
         stride: 20,
     };
+    /// Training windows per epoch: the fixed `window.stride` grid (None), or drawn anew
+    /// every epoch at this stride from random offsets ([`TrainConfig::epoch_stride`]).
+    pub const DEFAULT_EPOCH_STRIDE: Option<usize> = None;
     /// Validation under the training rotation.
     pub const DEFAULT_VAL_ROTATION: ValRotation = ValRotation::Train;
 }
@@ -192,6 +196,13 @@ pub struct TrainConfig {
     /// epoch; none by default (and then left out of the serialized config).
     #[serde(default, skip_serializing_if = "Augment::is_none")]
     pub augment: Augment,
+    /// Training windows drawn anew every epoch: the ends `epoch_stride` samples apart from
+    /// a random offset per trace and epoch (seeded), instead of the fixed `window.stride`
+    /// grid. With `window.stride` 20 and `epoch_stride` 80 an epoch visits a quarter of the
+    /// windows, and over the run every start sample. Validation and test windows keep
+    /// `window.stride`. None (left out of the serialized config): the fixed grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epoch_stride: Option<usize>,
     /// Random subset of at most this many training windows (fixed for the run).
     #[serde(default)]
     pub max_train_windows: Option<usize>,
@@ -201,6 +212,11 @@ pub struct TrainConfig {
     /// Convolution implementation (same results, different speed).
     #[serde(default)]
     pub conv_impl: ConvImpl,
+    /// Order of the network's sums: `fast` (this CPU's fastest kernels; the default, left
+    /// out of the serialized config) or `reproducible` (one fixed order, the same figures on
+    /// every x86-64 machine; MagNet archs with the dilated convolution).
+    #[serde(default, skip_serializing_if = "Numerics::is_fast")]
+    pub numerics: Numerics,
     /// Continue from `run_dir/checkpoint` when it exists.
     #[serde(default)]
     pub resume: bool,
@@ -238,9 +254,11 @@ impl TrainConfig {
             val_rotation: default_val_rotation(),
             rotation_redraw: false,
             augment: Augment::default(),
+            epoch_stride: Self::DEFAULT_EPOCH_STRIDE,
             max_train_windows: None,
             max_val_windows: None,
             conv_impl: ConvImpl::default(),
+            numerics: Numerics::Fast,
             resume: false,
         }
     }
@@ -296,13 +314,35 @@ impl TrainConfig {
         self.train_rotation
             .check()
             .map_err(|e| err("train_rotation", e.to_string()))?;
+        if self.epoch_stride.is_some() && self.max_train_windows.is_some() {
+            return Err(err(
+                "epoch_stride",
+                "draws the training windows every epoch; it does not combine with \
+                 max_train_windows"
+                    .into(),
+            ));
+        }
         for (key, v) in [
+            ("epoch_stride", self.epoch_stride),
             ("max_train_windows", self.max_train_windows),
             ("max_val_windows", self.max_val_windows),
         ] {
             if v == Some(0) {
                 return Err(err(key, "must be at least 1 when set".into()));
             }
+        }
+        if self.numerics == Numerics::Reproducible
+            && (self.arch == Arch::Lstm || self.conv_impl != ConvImpl::Dilated)
+        {
+            return Err(err(
+                "numerics",
+                format!(
+                    "`reproducible` needs a MagNet arch (s, xl, cnn) with the dilated \
+                     convolution, not arch {} with conv_impl {}",
+                    self.arch,
+                    self.conv_impl.name()
+                ),
+            ));
         }
         if let Some(layers) = &self.layers {
             // Checks the table (and that the arch takes one) on a dummy channel count.

@@ -28,6 +28,9 @@ use crate::uncertainty::{HeadFitConfig, UNCERTAINTY_FILE, UncertaintyHead};
 /// Mixes the batch index into the augmentation stream's seed.
 const AUGMENT_SALT: u64 = 0xD1B5_4A32_D192_ED03;
 
+/// Mixes the epoch's shuffle seed into the seed of its window offsets (`epoch_stride`).
+const SHIFT_SALT: u64 = 0x6A09_E667_F3BC_C909;
+
 /// Random subset of at most `max` windows, in their original order.
 fn subsample(mut w: Vec<WindowRef>, max: Option<usize>, seed: u64) -> Vec<WindowRef> {
     if let Some(max) = max
@@ -60,14 +63,21 @@ impl Windows {
     ) -> Result<Self> {
         nz.apply_set(&mut set)?;
         let refs = subsample(set.windows(window, None), max, seed);
-        let truth_m = set.targets(&refs);
-        let targets = truth_m.iter().map(|&p| nz.pos_to_target(p)).collect();
-        Ok(Windows {
+        let mut w = Windows {
             set,
-            refs,
-            truth_m,
-            targets,
-        })
+            refs: Vec::new(),
+            truth_m: Vec::new(),
+            targets: Vec::new(),
+        };
+        w.set_refs(refs, nz);
+        Ok(w)
+    }
+
+    /// Replaces the windows (and their targets) by `refs`.
+    fn set_refs(&mut self, refs: Vec<WindowRef>, nz: &Normalizer) {
+        self.truth_m = self.set.targets(&refs);
+        self.targets = self.truth_m.iter().map(|&p| nz.pos_to_target(p)).collect();
+        self.refs = refs;
     }
 }
 
@@ -219,6 +229,15 @@ pub fn fit(
         {
             train = run.windows(redraw(epoch)?, p.max_train_windows, run.sub_seed)?;
         }
+        if let Some(epoch_stride) = p.epoch_stride {
+            let cfg = WindowConfig {
+                len: p.window.len,
+                stride: epoch_stride,
+            };
+            let mut rng = Pcg64Mcg::seed_from_u64(epoch_seed(p.seed, epoch as u64) ^ SHIFT_SALT);
+            let refs = train.set.windows_shifted(cfg, &mut rng);
+            train.set_refs(refs, &run.nz);
+        }
         let lr = prog.st.lr_state.get_or_insert(LrState::new(p.lr)).rate(
             &p.schedule,
             p.lr,
@@ -282,7 +301,9 @@ fn check_sets(
         )));
     }
     Ok(match p.arch.network(in_channels, p.layers.as_deref())? {
-        NetworkConfig::MagNet(c) => NetworkConfig::MagNet(c.with_imp(p.conv_impl)),
+        NetworkConfig::MagNet(c) => {
+            NetworkConfig::MagNet(c.with_imp(p.conv_impl).with_numerics(p.numerics))
+        }
         other => other,
     })
 }
