@@ -326,7 +326,9 @@ pub struct SweepArgs {
     pub config: Option<PathBuf>,
     /// Trainings run at once, each on cores / N threads (0 = one per core). On 2 cores two
     /// 1-thread trainings get through 1.3x more windows per second than one on 2 threads;
-    /// the figures come out identical on 1 and 2 threads (a test checks it).
+    /// when no unit is left to start, the trainings still running continue (from their
+    /// checkpoints) on the cores the finished ones left. The figures come out identical on
+    /// 1 and 2 threads (a test checks it).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub jobs: usize,
     /// Output folder: sweep.csv, threshold.json, axes.csv, plots; trained models cached inside.

@@ -3,7 +3,7 @@
 //! (many, some at once).
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock, Weak};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -48,13 +48,53 @@ pub fn train_on(
     dir: &Path,
     quiet_stdout: bool,
 ) -> Result<serde_json::Value> {
+    match train_until(
+        job,
+        loaded,
+        prepared,
+        split,
+        dir,
+        quiet_stdout,
+        &interrupt_flag(),
+    )? {
+        Trained::Done(m) => Ok(m),
+        // Only a flag other than the process's Ctrl-C flag pauses; this one is that flag.
+        Trained::Paused => anyhow::bail!("training paused without a pause flag"),
+    }
+}
+
+/// What [`train_until`] ended with.
+pub enum Trained {
+    /// Trained (or stopped by Ctrl-C) and scored: the metrics of `metrics.json`.
+    Done(serde_json::Value),
+    /// Stopped by its own flag (not Ctrl-C) at a checkpoint, not scored: a sweep hands the
+    /// run to more threads, and it resumes where it stopped, to the same figures.
+    Paused,
+}
+
+/// [`train_on`], stopping at the next checkpoint when `stop` is set: Ctrl-C (when `stop` is
+/// [`interrupt_flag`] or a [`unit_stop_flag`]) scores the run so far, any other setter of a
+/// unit's flag pauses it unscored.
+#[allow(clippy::too_many_arguments)]
+pub fn train_until(
+    job: &TrainJob,
+    loaded: &Loaded,
+    prepared: &[Prepared],
+    split: &Split,
+    dir: &Path,
+    quiet_stdout: bool,
+    stop: &AtomicBool,
+) -> Result<Trained> {
     let described = write_run_start(job, loaded, prepared, split, dir)?;
     if !quiet_stdout {
         eprintln!("{described}");
     }
     let started = Instant::now();
-    let outcome = fit(job, prepared, split, dir)?;
+    let outcome = fit(job, prepared, split, dir, stop)?;
     let train_seconds = started.elapsed().as_secs_f64();
+    if outcome.interrupted && !interrupt_flag().load(Ordering::SeqCst) {
+        return Ok(Trained::Paused);
+    }
     if outcome.interrupted {
         eprintln!(
             "interrupted after {} epochs; continue with: magcli train --resume {}",
@@ -78,7 +118,7 @@ pub fn train_on(
             println!("{}", u.summary());
         }
     }
-    Ok(m)
+    Ok(Trained::Done(m))
 }
 
 /// Checks the split and writes what a run starts with: split.json, job.json, run.json and
@@ -117,8 +157,13 @@ fn write_run_start(
 
 /// Trains the network with a progress bar and one log line per epoch; Ctrl-C stops it at
 /// the next checkpoint.
-fn fit(job: &TrainJob, prepared: &[Prepared], split: &Split, dir: &Path) -> Result<TrainOutcome> {
-    let stop = interrupt_flag();
+fn fit(
+    job: &TrainJob,
+    prepared: &[Prepared],
+    split: &Split,
+    dir: &Path,
+    stop: &AtomicBool,
+) -> Result<TrainOutcome> {
     let pb = crate::progress::bar(job.train.epochs as u64, "training");
     let mut on_epoch = |r: &EpochReport| {
         pb.set_position(r.epoch as u64);
@@ -139,7 +184,7 @@ fn fit(job: &TrainJob, prepared: &[Prepared], split: &Split, dir: &Path) -> Resu
     };
     let outcome = magnet_model::Training::new(prepared, split, &job.pipeline, &job.train)
         .on_epoch(&mut on_epoch)
-        .stop_on(&stop)
+        .stop_on(stop)
         .run(dir)?;
     pb.finish_and_clear();
     Ok(outcome)
@@ -270,19 +315,49 @@ fn epochs_text(o: &TrainOutcome) -> String {
     format!("{} epochs (best {}{end})", o.epochs_done, o.best_epoch)
 }
 
+/// The unit flags Ctrl-C sets besides the process flag ([`unit_stop_flag`]).
+fn unit_flags() -> &'static Mutex<Vec<Weak<AtomicBool>>> {
+    static FLAGS: OnceLock<Mutex<Vec<Weak<AtomicBool>>>> = OnceLock::new();
+    FLAGS.get_or_init(|| Mutex::new(Vec::new()))
+}
+
 /// The process's Ctrl-C flag: set by the first Ctrl-C, watched by every training (sweeps train
-/// many, some at once, and a process can install only one handler).
+/// many, some at once, and a process can install only one handler). Ctrl-C sets every live
+/// [`unit_stop_flag`] too.
 pub fn interrupt_flag() -> Arc<AtomicBool> {
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
         let f = flag.clone();
-        if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
+        // ctrlc runs the handler on a thread of its own, not in the signal: it may lock.
+        let handler = move || {
+            f.store(true, Ordering::SeqCst);
+            let mut flags = unit_flags().lock().unwrap_or_else(|e| e.into_inner());
+            flags.retain(|w| match w.upgrade() {
+                Some(unit) => {
+                    unit.store(true, Ordering::SeqCst);
+                    true
+                }
+                None => false,
+            });
+        };
+        if let Err(e) = ctrlc::set_handler(handler) {
             tracing::warn!(error = %e, "Ctrl-C handler not installed");
         }
         flag
     })
     .clone()
+}
+
+/// A stop flag of one training of a sweep: set by Ctrl-C (as [`interrupt_flag`]) or by the
+/// sweep, to pause the training at its next checkpoint ([`train_until`]).
+pub fn unit_stop_flag() -> Arc<AtomicBool> {
+    let process = interrupt_flag();
+    let flag = Arc::new(AtomicBool::new(process.load(Ordering::SeqCst)));
+    let mut flags = unit_flags().lock().unwrap_or_else(|e| e.into_inner());
+    flags.retain(|w| w.strong_count() > 0);
+    flags.push(Arc::downgrade(&flag));
+    flag
 }
 
 /// Writes per-window errors (trace, t, true and predicted position, error, predicted σ).

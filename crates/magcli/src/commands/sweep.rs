@@ -18,7 +18,8 @@
 //!
 //! The work is cut into units, one per network ([`unit`](mod@unit)): train it (or find it in the
 //! cache), then evaluate every row that needs it. The `local` launcher runs the units
-//! `--jobs` at a time (each worker in its own rayon pool); the `slurm` launcher ([`slurm`])
+//! `--jobs` at a time (each worker in its own rayon pool; the last trainings take over the
+//! cores of finished workers); the `slurm` launcher ([`slurm`])
 //! runs each as a task of one Slurm job array. Both run the same unit code, which writes its
 //! result to `DIR/units/<network>.json`; the rows are then merged into the same files.
 //! Trained models are cached under `DIR/models/<config hash>/`, unit results and finished rows

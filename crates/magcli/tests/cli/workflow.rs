@@ -460,6 +460,52 @@ fn small_sweep(out: &std::path::Path, scenarios: &str, jobs: &str) -> String {
     std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv written")
 }
 
+/// Three units on two workers: the worker left without a unit pauses the training still
+/// running, which continues from its checkpoint on both cores ("continuing on more
+/// threads" in the log, when the timing makes it happen: the pause comes whenever the last
+/// unit is still training as the other worker finishes). The figures and weights equal a
+/// serial sweep's either way.
+#[test]
+fn a_sweeps_last_training_takes_the_free_cores_to_the_same_figures() {
+    let cfg = write_file(
+        shared_dir(),
+        "handover.toml",
+        "epochs = 6\nbatch_size = 32\nmax_train_windows = 4000\ntest_stride = 200\n\
+         [[layers]]\nfilters = 8\nkernel = 3\ndilation = 1\n\
+         [[layers]]\nfilters = 8\nkernel = 3\ndilation = 4\n",
+    );
+    let sweep = |name: &str, jobs: &str| {
+        let out = shared_dir().join(name);
+        let run = ok(magcli()
+            .args(
+                "sweep --building sim-csl --sigmas 0,10 --scenarios test,fix -v --jobs".split(' '),
+            )
+            .arg(jobs)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out));
+        let log = String::from_utf8_lossy(&run.stderr).into_owned();
+        (out, log)
+    };
+    let ((two, log), (one, _)) = (sweep("handover-2", "2"), sweep("handover-1", "1"));
+    eprintln!(
+        "handed over: {}",
+        log.contains("continuing on more threads")
+    );
+    let read = |p: PathBuf| std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(read(two.join("sweep.csv")) == read(one.join("sweep.csv")));
+    let models = std::fs::read_dir(one.join("models")).unwrap();
+    let mut n = 0;
+    for m in models {
+        let name = m.unwrap().file_name();
+        let w = |d: &PathBuf| read(d.join("models").join(&name).join("weights.bpk"));
+        assert!(w(&one) == w(&two), "{name:?}: weights differ");
+        n += 1;
+    }
+    assert_eq!(n, 3, "three networks");
+}
+
 #[test]
 fn small_sweep_writes_csv_thresholds_and_plots() {
     let out = shared_dir().join("sweep");

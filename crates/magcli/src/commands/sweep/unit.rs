@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
@@ -20,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use super::{Measured, Measurement, Network, Sweep, finished, in_pools};
 use crate::exit::usage;
 use crate::job::TrainJob;
-use crate::training::train_on;
+use crate::training::{Trained, train_until, unit_stop_flag};
 
 /// [`Network`] as it is written in a plan (the architecture by name).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -156,23 +157,27 @@ impl Sweep<'_> {
             .unwrap_or_default())
     }
 
-    /// Trains network `n` unless the cache holds it finished; returns whether it trained.
-    fn train(&self, n: &Network) -> Result<bool> {
+    /// Trains network `n` unless the cache holds it finished (`stop` pauses it at its next
+    /// checkpoint); returns whether it trained, `None` when paused.
+    fn train(&self, n: &Network, stop: &AtomicBool) -> Result<Option<bool>> {
         let (job, dir): (TrainJob, PathBuf) = self.model_job(n)?;
         if finished(&dir) {
-            return Ok(false);
+            return Ok(Some(false));
         }
         tracing::info!(dir = %dir.display(), resume = job.train.resume, "training");
         let prepared = self.prepared(n.features);
         let split = self.split(n.seed)?;
-        let m = train_on(&job, &self.loaded, prepared, &split, &dir, true)?;
+        let m = match train_until(&job, &self.loaded, prepared, &split, &dir, true, stop)? {
+            Trained::Done(m) => m,
+            Trained::Paused => return Ok(None),
+        };
         if m["interrupted"].as_bool() == Some(true) {
             return Err(usage(format!(
                 "interrupted while training {}; run the same sweep again to resume",
                 dir.display()
             )));
         }
-        Ok(true)
+        Ok(Some(true))
     }
 }
 
@@ -183,11 +188,14 @@ pub(super) enum Ran {
     AlreadyDone,
     /// Measured what was missing (`trained`: the network was trained, not found in the cache).
     Measured { trained: bool, measurements: usize },
+    /// Its training was paused at a checkpoint (to continue on more threads).
+    Paused,
 }
 
 /// Runs unit `u`: trains its network if needed, measures what its result lacks and writes
-/// the result (its network's features must be prepared).
-pub(super) fn run_unit(sweep: &Sweep, u: &Unit) -> Result<Ran> {
+/// the result (its network's features must be prepared). Setting `stop` (besides Ctrl-C)
+/// pauses the training at its next checkpoint: [`Ran::Paused`].
+pub(super) fn run_unit(sweep: &Sweep, u: &Unit, stop: &AtomicBool) -> Result<Ran> {
     let path = UnitResult::path(sweep.out, &u.name);
     let mut res = UnitResult::read(sweep.out, &u.name);
     let todo: Vec<&Measurement> = u.measurements.iter().filter(|t| !res.has(t)).collect();
@@ -195,7 +203,9 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit) -> Result<Ran> {
     if todo.is_empty() && !axes {
         return Ok(Ran::AlreadyDone);
     }
-    let trained = sweep.train(&u.network)?;
+    let Some(trained) = sweep.train(&u.network, stop)? else {
+        return Ok(Ran::Paused);
+    };
     let loc = Localizer::load(&sweep.model_job(&u.network)?.1)?;
     for t in &todo {
         let Measured {
@@ -223,7 +233,11 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit) -> Result<Ran> {
 }
 
 /// The local launcher: runs the units that are not done, `jobs` at a time (0 = one per
-/// core), each worker in its own rayon pool of cores / jobs threads.
+/// core), each worker in its own rayon pool of cores / jobs threads. When no unit is left to
+/// start, the trainings still running are paused at their next checkpoint and continue on
+/// the cores the finished workers left (cores / trainings still running, threads each), so
+/// no core idles while a unit trains. The figures are the same: a training resumes from its
+/// checkpoint to the same weights, and gives the same numbers on 1 to 4 threads.
 pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Result<()> {
     let todo: Vec<&Unit> = units.iter().filter(|u| !u.done(sweep.out)).collect();
     if todo.is_empty() {
@@ -239,14 +253,39 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
     let pb = crate::progress::bar(todo.len() as u64, "units");
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
+    // The stop flags of the units in training, to pause them when a worker runs out of units.
+    let running: Mutex<Vec<Arc<AtomicBool>>> = Mutex::new(Vec::new());
     let this = &*sweep;
+    let lock = || running.lock().unwrap_or_else(|e| e.into_inner());
     let work = || -> Result<()> {
         loop {
             let i = next.fetch_add(1, Ordering::SeqCst);
-            if i >= todo.len() || failed.load(Ordering::SeqCst) {
+            if failed.load(Ordering::SeqCst) {
                 return Ok(());
             }
-            let res = run_unit(this, todo[i]);
+            if i >= todo.len() {
+                // This worker's cores are free: the others continue on more threads.
+                for flag in lock().iter() {
+                    flag.store(true, Ordering::SeqCst);
+                }
+                return Ok(());
+            }
+            let mut res = run_handing_over(this, todo[i], &lock);
+            let mut pool_threads = threads;
+            while let Ok(Ran::Paused) = res {
+                let more = (cores / lock().len().max(1)).max(pool_threads);
+                if more == pool_threads {
+                    res = run_handing_over(this, todo[i], &lock);
+                    continue;
+                }
+                pool_threads = more;
+                tracing::info!(unit = %todo[i].name, threads = more, "continuing on more threads");
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(more)
+                    .build()
+                    .context("building a thread pool")?;
+                res = pool.install(|| run_handing_over(this, todo[i], &lock));
+            }
             pb.inc(1);
             if let Err(e) = res {
                 failed.store(true, Ordering::SeqCst);
@@ -261,6 +300,20 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
     }
     pb.finish_and_clear();
     Ok(())
+}
+
+/// [`run_unit`] with a fresh stop flag listed in `running` while it runs (paused when the
+/// flag is set and no unit is left to start).
+fn run_handing_over<'a>(
+    sweep: &Sweep,
+    u: &Unit,
+    running: &impl Fn() -> std::sync::MutexGuard<'a, Vec<Arc<AtomicBool>>>,
+) -> Result<Ran> {
+    let flag = unit_stop_flag();
+    running().push(flag.clone());
+    let res = run_unit(sweep, u, &flag);
+    running().retain(|f| !Arc::ptr_eq(f, &flag));
+    res
 }
 
 /// What the finished units give beyond the rows.
@@ -373,7 +426,7 @@ pub(super) fn run_task(plan_path: &Path, index: usize) -> Result<()> {
         .num_threads(threads.max(1))
         .build()
         .context("building a thread pool")?;
-    let ran = pool.install(|| run_unit(&sweep, u))?;
+    let ran = pool.install(|| run_unit(&sweep, u, &crate::training::interrupt_flag()))?;
     let seconds = started.elapsed().as_secs_f64();
     match ran {
         Ran::AlreadyDone => println!("unit {index} {}: already done", u.name),
@@ -384,6 +437,8 @@ pub(super) fn run_task(plan_path: &Path, index: usize) -> Result<()> {
             "unit {index} {}: done on {host}, {threads} threads, {seconds:.1} s (trained: {trained}, measurements: {measurements}, axes: {})",
             u.name, u.axes
         ),
+        // Only a flag other than Ctrl-C's pauses, and this unit has none.
+        Ran::Paused => anyhow::bail!("unit {index} {}: paused", u.name),
     }
     Ok(())
 }
