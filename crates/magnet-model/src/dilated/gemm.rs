@@ -266,6 +266,8 @@ fn portable_body(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) 
         }
         return;
     }
+    // Every output starts at its dst value and adds a[i][p]·b[p][j] for p = 0, 1, ... in
+    // turn (vectorized across j only).
     for i in 0..m {
         for p in 0..k {
             let aip = a.data[i * a.rs + p * a.cs];
@@ -420,6 +422,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The portable kernel sums in exactly the order of the definition
+    /// (dst, then + a[i][p]·b[p][j] for p = 0, 1, ...): equal bits, on both of its builds,
+    /// for sizes with full tiles and ragged edges.
+    #[test]
+    fn portable_sums_in_the_order_of_the_definition_bit_for_bit() {
+        let (m, n, k) = (9, 37, 13);
+        let (a, b, init) = (uniform(m * k, 4), uniform(k * 40, 5), uniform(m * 41, 6));
+        let mut want = init.clone();
+        for i in 0..m {
+            for j in 0..n {
+                let mut v = init[i * 41 + j];
+                for p in 0..k {
+                    v += a[i * k + p] * b[p * 40 + j];
+                }
+                want[i * 41 + j] = v;
+            }
+        }
+        for avx2 in [true, false] {
+            set_portable_avx2(avx2);
+            let mut d = init.clone();
+            let (am, bm) = (Mat::new(&a, k, 1), Mat::new(&b, 40, 1));
+            portable(Mnk::new(m, n, k), MatMut::new(&mut d, 41, 1), am, bm);
+            assert!(d == want, "avx2 build {avx2}");
+        }
+        set_portable_avx2(true);
     }
 
     #[test]
