@@ -7,4 +7,5 @@ mod help;
 mod magpie;
 mod pf;
 mod slurm;
+mod time_to_accuracy;
 mod workflow;
