@@ -271,20 +271,24 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
                 return Ok(());
             }
             let mut res = run_handing_over(this, todo[i], &lock);
-            let mut pool_threads = threads;
+            // The pool a paused training continues in (none: this worker's own).
+            let (mut pool, mut pool_threads) = (None::<rayon::ThreadPool>, threads);
             while let Ok(Ran::Paused) = res {
                 let more = (cores / lock().len().max(1)).max(pool_threads);
-                if more == pool_threads {
-                    res = run_handing_over(this, todo[i], &lock);
-                    continue;
+                if more > pool_threads {
+                    tracing::info!(unit = %todo[i].name, threads = more, "continuing on more threads");
+                    pool_threads = more;
+                    pool = Some(
+                        rayon::ThreadPoolBuilder::new()
+                            .num_threads(more)
+                            .build()
+                            .context("building a thread pool")?,
+                    );
                 }
-                pool_threads = more;
-                tracing::info!(unit = %todo[i].name, threads = more, "continuing on more threads");
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(more)
-                    .build()
-                    .context("building a thread pool")?;
-                res = pool.install(|| run_handing_over(this, todo[i], &lock));
+                res = match &pool {
+                    Some(p) => p.install(|| run_handing_over(this, todo[i], &lock)),
+                    None => run_handing_over(this, todo[i], &lock),
+                };
             }
             pb.inc(1);
             if let Err(e) = res {
