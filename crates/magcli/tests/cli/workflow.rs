@@ -545,8 +545,13 @@ fn small_sweep_writes_csv_thresholds_and_plots() {
         md.contains("## `knn`") && md.contains("| fix | raw |"),
         "{md}"
     );
-    // A second run reuses every trained model and row.
+    // A second run reuses every trained model and row, and computes the same thresholds
+    // (from the units' exact numbers, not sweep.csv's printed ones).
     assert_eq!(small_sweep(&out, "test,fix", "2"), csv);
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("threshold.json")).unwrap())
+            .unwrap();
+    assert_eq!(again["thresholds"], t["thresholds"]);
     // Trained one at a time on all cores, from nothing: the same numbers as two at a time.
     assert_eq!(
         small_sweep(&shared_dir().join("sweep-serial"), "test,fix", "1"),

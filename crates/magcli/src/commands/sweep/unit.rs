@@ -330,7 +330,8 @@ pub(super) struct Merged {
 }
 
 /// Appends to `rows` the rows of every measurement of `todo` that a finished unit result
-/// holds, in the order of `todo` (a row whose key is there already is not repeated).
+/// holds, in the order of `todo` (a row whose key is there already is replaced by the
+/// unit's exact one, not repeated).
 pub(super) fn merge(
     out: &Path,
     units: &[Unit],
@@ -359,8 +360,12 @@ pub(super) fn merge(
                     u.name
                 )
             })?;
-            if !rows.iter().any(|x| x.key() == r.key()) {
-                rows.push(r);
+            // The unit's exact numbers win over the printed (rounded) ones of an earlier
+            // sweep.csv, so a resumed sweep computes its thresholds from the same numbers as
+            // one that ran through.
+            match rows.iter_mut().find(|x| x.key() == r.key()) {
+                Some(x) => *x = r,
+                None => rows.push(r),
             }
         }
     }
