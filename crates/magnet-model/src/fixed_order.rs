@@ -20,6 +20,7 @@ use burn::nn::Linear;
 use burn::prelude::*;
 
 use crate::dilated::gemm::{GemmKernel, Mat, MatMut, Mnk, gemm_acc};
+use crate::dilated::op::{contiguous, f32s, tensor};
 
 /// Backends that run the fixed-order head operations.
 #[backend_extension(Flex, Autodiff)]
@@ -77,22 +78,6 @@ pub fn linear(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
         layer.weight.val().into_dispatch(),
         bias.into_dispatch(),
     ))
-}
-
-/// The f32 values of a Flex tensor in row-major order (copies only a strided view).
-fn values(t: &FlexTensor) -> Vec<f32> {
-    let t = if t.as_slice::<f32>().is_some() {
-        t.clone()
-    } else {
-        t.to_contiguous()
-    };
-    t.as_slice::<f32>()
-        .expect("fixed_order: the head's tensors are f32")
-        .to_vec()
-}
-
-fn tensor(v: Vec<f32>, shape: &[usize]) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(v, shape.to_vec()))
 }
 
 fn dims<const D: usize>(t: &FlexTensor) -> [usize; D] {
@@ -160,12 +145,13 @@ fn linear_backward(
 
 fn flex_time_mean(x: &FlexTensor) -> FlexTensor {
     let [b, c, t] = dims::<3>(x);
-    tensor(mean_rows(&values(x), t.max(1)), &[b, c])
+    tensor(mean_rows(f32s(&contiguous(x)), t.max(1)), &[b, c])
 }
 
 fn flex_linear(x: &FlexTensor, w: &FlexTensor, bias: &FlexTensor) -> FlexTensor {
     let ([n, i], [_, o]) = (dims::<2>(x), dims::<2>(w));
-    let y = linear_forward(&values(x), &values(w), &values(bias), [n, i, o]);
+    let (x, w, bias) = (contiguous(x), contiguous(w), contiguous(bias));
+    let y = linear_forward(f32s(&x), f32s(&w), f32s(&bias), [n, i, o]);
     tensor(y, &[n, o])
 }
 
@@ -192,11 +178,11 @@ impl Backward<Flex, 1> for TimeMeanBackward {
 
     fn backward(self, ops: Ops<[usize; 3], 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x] = ops.parents;
-        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let dy = contiguous(&grads.consume::<Flex>(&ops.node));
         let [b, c, t] = ops.state;
         if let Some(node) = node_x {
             let scale = 1.0 / t.max(1) as f32;
-            let dx: Vec<f32> = dy
+            let dx: Vec<f32> = f32s(&dy)
                 .iter()
                 .flat_map(|&g| std::iter::repeat_n(g * scale, t))
                 .collect();
@@ -214,11 +200,11 @@ impl Backward<Flex, 3> for LinearBackward {
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x, node_w, node_b] = ops.parents;
-        let dy = values(&grads.consume::<Flex>(&ops.node));
+        let dy = contiguous(&grads.consume::<Flex>(&ops.node));
         let (x, w) = ops.state;
         let ([n, i], [_, o]) = (dims::<2>(&x), dims::<2>(&w));
         let (dx, dw, db) =
-            linear_backward(&values(&x), &values(&w), &dy, [n, i, o], node_x.is_some());
+            linear_backward(f32s(&x), f32s(&w), f32s(&dy), [n, i, o], node_x.is_some());
         if let (Some(node), Some(dx)) = (node_x, dx) {
             grads.register::<Flex>(node.id, tensor(dx, &[n, i]));
         }
@@ -253,7 +239,7 @@ impl<C: CheckpointStrategy> FixedOrderBackend for Autodiff<Flex, C> {
             .prepare::<C>([x.node(), weight.node(), bias.node()])
             .compute_bound()
             .stateful();
-        let (xp, wp) = (x.primitive().clone(), weight.primitive().clone());
+        let (xp, wp) = (contiguous(x.primitive()), contiguous(weight.primitive()));
         let y = flex_linear(&xp, &wp, bias.primitive());
         match prep {
             OpsKind::Tracked(prep) => prep.finish((xp, wp), y),

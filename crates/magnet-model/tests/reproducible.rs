@@ -6,37 +6,11 @@
 //!
 //! The switches are process-wide, so the cases run in one test of their own binary.
 #![allow(clippy::unwrap_used)] // fixtures built here may panic; the code under test may not
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::prelude::*;
-use magnet_model::artifact::weights_bytes;
-use magnet_model::dilated::gemm::{GemmKernel, set_gemm_kernel, set_portable_avx2};
-use magnet_model::{Arch, Network, Numerics};
-use rand::{RngExt, SeedableRng};
-use rand_pcg::Pcg64Mcg;
+mod common;
 
-/// The weights file of MagNetS after three Adam steps (batch 16, W = 200) summing in the
-/// order of `numerics`.
-fn trained(numerics: Numerics) -> Vec<u8> {
-    let device = Device::flex().autodiff();
-    let net = Arch::S.network(2, None).unwrap().init_seeded(&device, 5);
-    let Network::MagNet(net) = net else {
-        unreachable!("arch s is a MagNet")
-    };
-    let mut net = Some(Network::MagNet(net.with_numerics(numerics)));
-    let mut rng = Pcg64Mcg::seed_from_u64(9);
-    let mut data =
-        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-    let x = Tensor::<3>::from_data(TensorData::new(data(16 * 400), [16, 2, 200]), &device);
-    let y = Tensor::<2>::from_data(TensorData::new(data(32), [16, 2]), &device);
-    let mut optim = AdamConfig::new().init();
-    for _ in 0..3 {
-        let m: Network = net.take().unwrap();
-        let loss = (m.forward(x.clone()) - y.clone()).abs().mean();
-        let grads = GradientsParams::from_grads(loss.backward(), &m);
-        net = Some(optim.step(1e-3, m, grads));
-    }
-    weights_bytes(&net.unwrap()).unwrap()
-}
+use common::three_adam_steps as trained;
+use magnet_model::Numerics;
+use magnet_model::dilated::gemm::{GemmKernel, set_gemm_kernel, set_portable_avx2};
 
 #[test]
 fn reproducible_weights_do_not_follow_the_kernels_vector_width_and_fast_ones_do() {

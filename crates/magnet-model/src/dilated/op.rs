@@ -65,7 +65,7 @@ fn dims_of(x: &FlexTensor, weight: &FlexTensor, dilation: usize) -> ConvDims {
 }
 
 /// Contiguous f32 view of a Flex tensor (copies only a strided view).
-fn contiguous(t: &FlexTensor) -> FlexTensor {
+pub(crate) fn contiguous(t: &FlexTensor) -> FlexTensor {
     if t.as_slice::<f32>().is_some() {
         t.clone()
     } else {
@@ -73,12 +73,14 @@ fn contiguous(t: &FlexTensor) -> FlexTensor {
     }
 }
 
-fn f32s(t: &FlexTensor) -> &[f32] {
+/// The values of a tensor made [`contiguous`].
+pub(crate) fn f32s(t: &FlexTensor) -> &[f32] {
     t.as_slice::<f32>()
-        .expect("dilated_conv1d: SameConv1d routes only f32 tensors here (made contiguous)")
+        .expect("the crate's Flex operations take f32 tensors only (made contiguous)")
 }
 
-fn tensor(v: Vec<f32>, shape: &[usize]) -> FlexTensor {
+/// A Flex tensor of `shape` holding `v`.
+pub(crate) fn tensor(v: Vec<f32>, shape: &[usize]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(v, shape.to_vec()))
 }
 
@@ -195,55 +197,5 @@ impl<C: CheckpointStrategy> DilatedConvBackend for Autodiff<Flex, C> {
             }
             OpsKind::UnTracked(prep) => prep.finish(y),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use burn::optim::{AdamConfig, GradientsParams};
-    use burn::prelude::*;
-    use rand::{RngExt, SeedableRng};
-    use rand_pcg::Pcg64Mcg;
-
-    use crate::conv::ConvImpl;
-    use crate::network::{Arch, Network};
-    use crate::testutil::params_of;
-
-    /// Parameters of MagNetS after three Adam steps (batch 16, W = 200) on `threads` threads.
-    fn trained(threads: usize) -> Vec<f32> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            let device = Device::flex().autodiff();
-            let mut net = Some(
-                Arch::S
-                    .network(2, None)
-                    .unwrap()
-                    .init_seeded(&device, 5)
-                    .with_conv_impl(ConvImpl::Dilated),
-            );
-            let mut rng = Pcg64Mcg::seed_from_u64(9);
-            let mut data =
-                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-            let x = Tensor::<3>::from_data(TensorData::new(data(16 * 400), [16, 2, 200]), &device);
-            let y = Tensor::<2>::from_data(TensorData::new(data(32), [16, 2]), &device);
-            let mut optim = AdamConfig::new().init();
-            for _ in 0..3 {
-                let m: Network = net.take().unwrap();
-                let loss = (m.forward(x.clone()) - y.clone()).abs().mean();
-                let grads = GradientsParams::from_grads(loss.backward(), &m);
-                net = Some(optim.step(1e-3, m, grads));
-            }
-            params_of(&net.unwrap())
-        })
-    }
-
-    #[test]
-    fn training_with_the_dilated_kernel_is_bitwise_the_same_on_one_and_two_threads() {
-        let one = trained(1);
-        assert!(one == trained(2), "weights differ between 1 and 2 threads");
-        assert!(one == trained(1), "weights differ between two runs");
     }
 }

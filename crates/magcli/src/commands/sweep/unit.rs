@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
@@ -253,10 +253,8 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
     let pb = crate::progress::bar(todo.len() as u64, "units");
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
-    // The stop flags of the units in training, to pause them when a worker runs out of units.
-    let running: Mutex<Vec<Arc<AtomicBool>>> = Mutex::new(Vec::new());
+    let training = Training::default();
     let this = &*sweep;
-    let lock = || running.lock().unwrap_or_else(|e| e.into_inner());
     let work = || -> Result<()> {
         loop {
             let i = next.fetch_add(1, Ordering::SeqCst);
@@ -265,19 +263,17 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
             }
             if i >= todo.len() {
                 // This worker's cores are free: the others continue on more threads.
-                for flag in lock().iter() {
-                    flag.store(true, Ordering::SeqCst);
-                }
+                training.pause_all();
                 return Ok(());
             }
-            let mut res = run_handing_over(this, todo[i], &lock);
+            let mut res = training.run(this, todo[i]);
             // The pool a paused training continues in (none: this worker's own).
-            let (mut pool, mut pool_threads) = (None::<rayon::ThreadPool>, threads);
+            let mut pool = None::<rayon::ThreadPool>;
             while let Ok(Ran::Paused) = res {
-                let more = (cores / lock().len().max(1)).max(pool_threads);
-                if more > pool_threads {
+                let have = pool.as_ref().map_or(threads, |p| p.current_num_threads());
+                let more = cores / training.flags().len().max(1);
+                if more > have {
                     tracing::info!(unit = %todo[i].name, threads = more, "continuing on more threads");
-                    pool_threads = more;
                     pool = Some(
                         rayon::ThreadPoolBuilder::new()
                             .num_threads(more)
@@ -286,8 +282,8 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
                     );
                 }
                 res = match &pool {
-                    Some(p) => p.install(|| run_handing_over(this, todo[i], &lock)),
-                    None => run_handing_over(this, todo[i], &lock),
+                    Some(p) => p.install(|| training.run(this, todo[i])),
+                    None => training.run(this, todo[i]),
                 };
             }
             pb.inc(1);
@@ -306,18 +302,31 @@ pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Resul
     Ok(())
 }
 
-/// [`run_unit`] with a fresh stop flag listed in `running` while it runs (paused when the
-/// flag is set and no unit is left to start).
-fn run_handing_over<'a>(
-    sweep: &Sweep,
-    u: &Unit,
-    running: &impl Fn() -> std::sync::MutexGuard<'a, Vec<Arc<AtomicBool>>>,
-) -> Result<Ran> {
-    let flag = unit_stop_flag();
-    running().push(flag.clone());
-    let res = run_unit(sweep, u, &flag);
-    running().retain(|f| !Arc::ptr_eq(f, &flag));
-    res
+/// The stop flags of the units running in a local sweep, to pause their trainings when a
+/// worker runs out of units.
+#[derive(Default)]
+struct Training(Mutex<Vec<Arc<AtomicBool>>>);
+
+impl Training {
+    fn flags(&self) -> MutexGuard<'_, Vec<Arc<AtomicBool>>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Asks every running training to pause at its next checkpoint.
+    fn pause_all(&self) {
+        for flag in self.flags().iter() {
+            flag.store(true, Ordering::SeqCst);
+        }
+    }
+
+    /// [`run_unit`] with a fresh stop flag, listed while it runs.
+    fn run(&self, sweep: &Sweep, u: &Unit) -> Result<Ran> {
+        let flag = unit_stop_flag();
+        self.flags().push(flag.clone());
+        let res = run_unit(sweep, u, &flag);
+        self.flags().retain(|f| !Arc::ptr_eq(f, &flag));
+        res
+    }
 }
 
 /// What the finished units give beyond the rows.
