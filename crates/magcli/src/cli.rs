@@ -179,7 +179,7 @@ pub struct SynthArgs {
     /// sim-loomis-paths.
     #[arg(long, value_name = "NAME")]
     pub preset: String,
-    /// Output folder (MagPIE layout plus building.json and map.png).
+    /// Output folder (MagPIE layout plus building.json, synth.toml and map.png).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Seed [default: the preset's own].
@@ -188,6 +188,11 @@ pub struct SynthArgs {
     /// A TOML file overriding the preset's generator settings.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
+    /// Field sources beside the structure (applied after --config): today (the preset's
+    /// field), furnished, cluttered, knee-height or near-floor (docs/synthetic-buildings.md,
+    /// "Field levels").
+    #[arg(long, value_name = "LEVEL")]
+    pub field_level: Option<String>,
 }
 
 /// `magcli prep`.
@@ -390,8 +395,9 @@ pub struct SweepUnitArgs {
 #[derive(Debug, Args)]
 pub struct PlotArgs {
     /// What to draw: sweep (DIR/sweep.csv), cdf (errors CSV), trajectory (positions CSV), map
-    /// (a synthetic building).
-    #[arg(value_name = "sweep|cdf|trajectory|map")]
+    /// (a synthetic building), threshold-map (a threshold against a setting of the data, one
+    /// sweep per level, from a TOML map file; also prints its table).
+    #[arg(value_name = "sweep|cdf|trajectory|map|threshold-map")]
     pub kind: String,
     /// Input file or folder.
     #[arg(long, value_name = "PATH")]

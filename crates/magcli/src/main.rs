@@ -13,6 +13,7 @@ mod plot;
 mod progress;
 mod rundir;
 mod settings;
+mod threshold_map;
 mod training;
 
 fn main() -> ExitCode {

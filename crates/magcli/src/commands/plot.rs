@@ -134,9 +134,17 @@ pub fn run(a: &PlotArgs) -> Result<()> {
                 &series,
             )?;
         }
+        "threshold-map" => {
+            let input = a.input.as_ref().ok_or_else(|| {
+                usage(
+                    "plot threshold-map needs --input MAP.toml (e.g. docs/threshold-vs-hold.toml)",
+                )
+            })?;
+            crate::threshold_map::run(input, &a.out)?;
+        }
         other => {
             return Err(usage(format!(
-                "plot: `{other}` is not one of: sweep, cdf, trajectory, map"
+                "plot: `{other}` is not one of: sweep, cdf, trajectory, map, threshold-map"
             )));
         }
     }

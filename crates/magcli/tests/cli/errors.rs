@@ -43,6 +43,25 @@ fn unknown_toml_key_is_exit_2_naming_the_key() {
 }
 
 #[test]
+fn bad_field_level_lists_the_levels() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b");
+    let args = [
+        "synth",
+        "--preset",
+        "sim-csl",
+        "--field-level",
+        "rough",
+        "--out",
+    ];
+    usage_error(
+        &[&args[..], &[out.to_str().unwrap()]].concat(),
+        &["--field-level", "knee-height, near-floor"],
+    );
+    assert!(!out.exists(), "nothing is written on a usage error");
+}
+
+#[test]
 fn bad_feature_name_lists_allowed_values() {
     train_usage_error(&["--features", "xyz"], &["inv", "raw"]);
 }

@@ -112,6 +112,63 @@ fn a_survey_written_to_disk_keeps_its_preset_and_its_by_path_split() {
 }
 
 #[test]
+fn a_field_level_is_written_to_synth_toml_which_makes_the_same_data_again() {
+    // A short survey at the `knee-height` field level; its synth.toml, given back as the
+    // config, writes the same files (the level's sources are in it, and the seed in its
+    // header).
+    let cfg = write_file(
+        shared_dir(),
+        "level-survey.toml",
+        "[survey]\nminutes = 2.0\n",
+    );
+    let first = shared_dir().join("synth-knee-height");
+    ok(magcli()
+        .args([
+            "synth",
+            "--preset",
+            "sim-csl-paths",
+            "--field-level",
+            "knee-height",
+        ])
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&first));
+    let written = std::fs::read_to_string(first.join("synth.toml")).unwrap();
+    assert!(
+        written.contains("[field.doors]") && written.contains("--seed 206643223"),
+        "{written}"
+    );
+    let again = shared_dir().join("synth-knee-height-again");
+    ok(magcli()
+        .args([
+            "synth",
+            "--preset",
+            "sim-csl-paths",
+            "--seed",
+            "206643223",
+            "--config",
+        ])
+        .arg(first.join("synth.toml"))
+        .arg("--out")
+        .arg(&again));
+    let trials = "sim-csl-paths/handheld";
+    for f in ["Output_mag0.txt", "Output_gt5.txt", "magloc-trials.json"] {
+        let read = |d: &std::path::Path| std::fs::read(d.join(trials).join(f)).unwrap();
+        assert!(read(&first) == read(&again), "{f} differs");
+    }
+    // Without the level the field differs.
+    let today = shared_dir().join("synth-today");
+    ok(magcli()
+        .args(["synth", "--preset", "sim-csl-paths", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&today));
+    let mag = |d: &std::path::Path| std::fs::read(d.join(trials).join("Output_mag0.txt")).unwrap();
+    assert!(mag(&today) != mag(&first));
+}
+
+#[test]
 fn sweep_seeds_redraw_the_split_with_no_trial_in_two_sets() {
     // The short survey (24 walks: 4 paths x 2 directions x 3 trials) on disk, swept over
     // two seeds: each seed's network keeps the split it was trained on in its split.json.
