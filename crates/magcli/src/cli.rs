@@ -339,6 +339,12 @@ pub struct SweepArgs {
     /// Output folder: sweep.csv, threshold.json, axes.csv, plots; trained models cached inside.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Warm starts: every network trained under a rotation (`fix`, `test+train`) begins from
+    /// the weights of the same seed's network trained without one (trained first), instead
+    /// of a seeded initialization. Its units get other names than cold ones, so a folder can
+    /// hold both; rows already in sweep.csv are kept whichever way they were trained.
+    #[arg(long)]
+    pub warm_start: bool,
     /// Where the units of work (one per network: train, then evaluate) run: `local` (this
     /// machine, --jobs at a time) or `slurm` (one job array through sbatch; DIR must be on a
     /// file system the compute nodes share).

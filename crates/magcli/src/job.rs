@@ -167,6 +167,7 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
         },
         max_train_windows: f.max_train_windows.or(d.max_train_windows),
         max_val_windows: f.max_val_windows.or(d.max_val_windows),
+        init_from: f.init_from.clone().or(d.init_from),
         ..d
     };
     t.min_epochs = f.min_epochs.unwrap_or(d.min_epochs.min(t.epochs));

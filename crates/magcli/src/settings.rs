@@ -150,6 +150,10 @@ pub struct TrainSettings {
     /// Cap on training windows per epoch (for quick runs).
     #[arg(skip)]
     pub max_train_windows: Option<usize>,
+    /// Warm start: begin from the weights (and keep the normalizer) of this finished run,
+    /// which must have the same network and features, instead of a seeded initialization.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub init_from: Option<PathBuf>,
     /// Validate on a fixed random subset of at most N windows (cheaper validation; the
     /// subset is drawn once from the run seed) [default: every validation window].
     #[arg(long, value_name = "N")]

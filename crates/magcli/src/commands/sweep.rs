@@ -102,6 +102,9 @@ struct Sweep<'a> {
     loaded: Loaded,
     prepared: BTreeMap<String, Vec<Prepared>>,
     out: &'a Path,
+    /// `--warm-start`: a network trained under a rotation starts from the same seed's
+    /// unrotated network ([`Sweep::warm_source`]).
+    warm_start: bool,
 }
 
 impl<'a> Sweep<'a> {
@@ -115,6 +118,7 @@ impl<'a> Sweep<'a> {
             loaded,
             prepared: BTreeMap::new(),
             out,
+            warm_start: false,
         })
     }
 
@@ -145,6 +149,16 @@ impl<'a> Sweep<'a> {
             .expect("units prepare their features before they run")
     }
 
+    /// The network a warm start of `n` begins from: with `--warm-start`, the unrotated
+    /// network of the same input, architecture and seed, for a network trained under a
+    /// rotation (`fix`, `test+train`); none otherwise.
+    fn warm_source(&self, n: &Network) -> Option<Network> {
+        (self.warm_start && n.train_rotation != RotationSpec::None).then_some(Network {
+            train_rotation: RotationSpec::None,
+            ..*n
+        })
+    }
+
     /// The job and cache folder of the network.
     fn model_job(&self, n: &Network) -> Result<(TrainJob, PathBuf)> {
         let mut job = self.base.clone();
@@ -152,6 +166,13 @@ impl<'a> Sweep<'a> {
         job.train.arch = n.arch;
         job.train.train_rotation = n.train_rotation;
         job.train.seed = n.seed;
+        // A warm start's source enters the hash by its folder name, so the name does not
+        // depend on where the sweep's folder is.
+        let init = match self.warm_source(n) {
+            Some(src) => Some(self.model_job(&src)?.1),
+            None => None,
+        };
+        job.train.init_from = init.as_ref().and_then(|d| d.file_name()).map(PathBuf::from);
         let split = self.split(n.seed)?.to_manifest(&self.loaded.ids());
         let hash = {
             let text = serde_json::to_string(&(
@@ -169,6 +190,7 @@ impl<'a> Sweep<'a> {
             n.train_rotation.to_string().replace(':', "_"),
             n.seed
         ));
+        job.train.init_from = init;
         // A killed or interrupted training resumes from its checkpoint.
         job.train.resume = dir.join(magnet_model::train::CHECKPOINT_DIR).exists();
         Ok((job, dir))
@@ -370,12 +392,21 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     let grid = Grid::parse(a)?;
     let file = TrainSettings::load_opt(a.config.as_deref())?;
     let launcher = Launcher::parse(a, &file)?;
-    let mut sweep = Sweep::open(base_job(a)?, &a.out)?;
+    let base = base_job(a)?;
+    if let Some(dir) = &base.train.init_from {
+        return Err(usage(format!(
+            "init_from = {:?}: a sweep trains each network from its own start; for warm \
+             starts from the unrotated networks give --warm-start",
+            dir.display()
+        )));
+    }
+    let mut sweep = Sweep::open(base, &a.out)?;
+    sweep.warm_start = a.warm_start;
     std::fs::create_dir_all(&a.out)?;
     rundir::write_record(
         &a.out,
         "sweep",
-        json!({"sigmas": grid.sigmas, "scenarios": grid.scenarios, "models": a.models, "features": a.features, "seeds": a.seeds, "job": sweep.base, "launcher": a.launcher}),
+        json!({"sigmas": grid.sigmas, "scenarios": grid.scenarios, "models": a.models, "features": a.features, "seeds": a.seeds, "job": sweep.base, "launcher": a.launcher, "warm_start": a.warm_start}),
         sweep.base.train.seed,
         json!({"label": sweep.loaded.label, "fingerprint": sweep.loaded.fingerprint, "traces": sweep.loaded.ids().len()}),
     )?;

@@ -62,6 +62,33 @@ fn bad_field_level_lists_the_levels() {
 }
 
 #[test]
+fn a_sweep_refuses_one_init_from_for_all_its_networks() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_file(
+        dir.path(),
+        "warm.toml",
+        "epochs = 1\ninit_from = \"runs/x\"\n",
+    );
+    let out = dir.path().join("sweep");
+    let args = [
+        "sweep",
+        "--building",
+        "sim-csl",
+        "--sigmas",
+        "0",
+        "--config",
+    ];
+    usage_error(
+        &[
+            &args[..],
+            &[cfg.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        ]
+        .concat(),
+        &["init_from", "--warm-start"],
+    );
+}
+
+#[test]
 fn bad_feature_name_lists_allowed_values() {
     train_usage_error(&["--features", "xyz"], &["inv", "raw"]);
 }

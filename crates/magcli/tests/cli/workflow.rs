@@ -563,6 +563,65 @@ fn a_sweeps_last_training_takes_the_free_cores_to_the_same_figures() {
     assert_eq!(n, 3, "three networks");
 }
 
+/// `magcli sweep` of raw `test+train` at σ = 10° only (its unrotated network is then no
+/// measurement), with `extra` flags; returns the model folders' names.
+fn test_train_sweep(out: &std::path::Path, extra: &[&str]) -> Vec<String> {
+    ok(magcli()
+        .args(["sweep", "--building", "sim-csl", "--sigmas", "10"])
+        .args([
+            "--scenarios",
+            "test+train",
+            "--features",
+            "raw",
+            "--jobs",
+            "2",
+        ])
+        .args(extra)
+        .arg("--config")
+        .arg(tiny_config(shared_dir()))
+        .arg("--out")
+        .arg(out));
+    let mut names: Vec<String> = std::fs::read_dir(out.join("models"))
+        .expect("the sweep's models folder")
+        .map(|e| {
+            e.expect("a folder entry")
+                .file_name()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn a_warm_started_sweep_trains_the_unrotated_network_first_and_begins_from_it() {
+    let warm = shared_dir().join("sweep-warm");
+    let names = test_train_sweep(&warm, &["--warm-start"]);
+    // The source, trained though no row needs it, and the warm network.
+    assert_eq!(names.len(), 2, "{names:?}");
+    let (source, rotated) = (&names[0], &names[1]);
+    assert!(source.starts_with("raw-s-none-s0-") && rotated.starts_with("raw-s-random_10"));
+    let train: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(warm.join("models").join(rotated).join("train.json")).unwrap(),
+    )
+    .unwrap();
+    let init = train["init_from"].as_str().unwrap_or_default();
+    assert!(init.ends_with(source.as_str()), "init_from {init}");
+    let csv = std::fs::read_to_string(warm.join("sweep.csv")).unwrap();
+    assert_eq!(
+        csv.lines()
+            .filter(|l| l.starts_with("test+train,raw,"))
+            .count(),
+        3,
+        "{csv}"
+    );
+    // Cold, the rotated network is another unit (and no unrotated one is trained).
+    let cold = test_train_sweep(&shared_dir().join("sweep-cold"), &[]);
+    assert_eq!(cold.len(), 1, "{cold:?}");
+    assert!(cold[0].starts_with("raw-s-random_10") && cold[0] != *rotated);
+}
+
 #[test]
 fn small_sweep_writes_csv_thresholds_and_plots() {
     let out = shared_dir().join("sweep");

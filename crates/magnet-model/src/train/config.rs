@@ -217,6 +217,13 @@ pub struct TrainConfig {
     /// every x86-64 machine; MagNet archs with the dilated convolution).
     #[serde(default, skip_serializing_if = "Numerics::is_fast")]
     pub numerics: Numerics,
+    /// A warm start: a finished run directory whose weights the network starts from, and
+    /// whose normalizer (fitted on its own training traces) the run keeps, instead of a
+    /// seeded initialization and a normalizer fitted here. Its network must have the same
+    /// architecture and input features. None (left out of the serialized config): a cold
+    /// start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<PathBuf>,
     /// Continue from `run_dir/checkpoint` when it exists.
     #[serde(default)]
     pub resume: bool,
@@ -259,6 +266,7 @@ impl TrainConfig {
             max_val_windows: None,
             conv_impl: ConvImpl::default(),
             numerics: Numerics::Fast,
+            init_from: None,
             resume: false,
         }
     }

@@ -166,6 +166,47 @@ struct Run<'a> {
     sub_seed: u64,
     run_dir: &'a Path,
     metrics_path: PathBuf,
+    /// The weights a warm start begins from ([`TrainConfig::init_from`]).
+    init_weights: Option<Vec<u8>>,
+}
+
+/// The finished run a warm start begins from: its weights and normalizer, checked against
+/// the network and pipeline of this run.
+fn warm_start(
+    dir: &Path,
+    network: &NetworkConfig,
+    pipeline: &Pipeline,
+    len: usize,
+) -> Result<(Vec<u8>, Normalizer)> {
+    let art = artifact::load(dir)?;
+    let c = &art.config;
+    let bad = |what: String| {
+        ModelError::Input(format!(
+            "init_from {}: {what}; a warm start needs the network and features of this run",
+            dir.display()
+        ))
+    };
+    if c.network != *network {
+        return Err(bad(format!(
+            "its network (`{}`, {} input channels) differs from this run's ({} input channels)",
+            c.arch,
+            c.network.in_channels(),
+            network.in_channels()
+        )));
+    }
+    if c.pipeline != *pipeline {
+        return Err(bad(format!(
+            "its pipeline is {:?}, this run's {pipeline:?}",
+            c.pipeline
+        )));
+    }
+    if c.window.len != len {
+        return Err(bad(format!(
+            "its windows are {} samples, this run's {len}",
+            c.window.len
+        )));
+    }
+    Ok((artifact::weights_bytes(&art.network)?, c.normalizer.clone()))
 }
 
 /// How an epoch's batches ended.
@@ -192,12 +233,22 @@ pub fn fit(
     stop: &AtomicBool,
 ) -> Result<TrainOutcome> {
     let network = check_sets(p, pipeline, &train_set, &val_set)?;
-    let train_ids: Vec<usize> = (0..train_set.len()).collect();
+    let (init_weights, nz) = match &p.init_from {
+        Some(dir) => {
+            let (w, nz) = warm_start(dir, &network, pipeline, p.window.len)?;
+            (Some(w), nz)
+        }
+        None => {
+            let train_ids: Vec<usize> = (0..train_set.len()).collect();
+            (None, Normalizer::fit(&train_set, &train_ids)?)
+        }
+    };
     let run = Run {
         p,
         pipeline,
         network,
-        nz: Normalizer::fit(&train_set, &train_ids)?,
+        nz,
+        init_weights,
         in_channels: train_set.channels(),
         sub_seed: p.seed ^ 0x0005_EED0_F5AB,
         run_dir,
@@ -334,8 +385,17 @@ impl Run<'_> {
             adam = adam.with_weight_decay(Some(WeightDecayConfig::new(p.weight_decay as f32)));
         }
         let optim: ModuleOptimizer = adam.init();
+        let model = match &self.init_weights {
+            Some(w) => artifact::network_from_bytes(
+                &self.network,
+                w,
+                device,
+                p.init_from.as_deref().unwrap_or(Path::new("init_from")),
+            )?,
+            None => self.network.init_seeded(device, p.seed),
+        };
         let fresh = Progress {
-            model: self.network.init_seeded(device, p.seed),
+            model,
             optim,
             st: CheckpointState {
                 config: resolved.clone(),

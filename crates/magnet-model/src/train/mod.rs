@@ -294,6 +294,55 @@ mod tests {
     }
 
     #[test]
+    fn a_warm_start_begins_from_the_source_weights_and_keeps_its_normalizer() {
+        let (src, warm, cold) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
+        let no = AtomicBool::new(false);
+        run(&tiny(), src.path(), &no);
+        // One epoch of Adam steps of 1e-9 leaves every weight within 1e-6 of its start.
+        let mut still = tiny();
+        (still.epochs, still.min_epochs, still.lr, still.seed) = (1, 0, 1e-9, 7);
+        still.schedule = Schedule::Constant;
+        still.init_from = Some(src.path().to_path_buf());
+        run(&still, warm.path(), &no);
+        let (ls, lw) = (
+            Localizer::load(src.path()).unwrap(),
+            Localizer::load(warm.path()).unwrap(),
+        );
+        let gap = |a: &Localizer, b: &Localizer| {
+            params_of(a.network())
+                .iter()
+                .zip(params_of(b.network()))
+                .map(|(x, y)| (x - y).abs())
+                .fold(0f32, f32::max)
+        };
+        assert!(gap(&ls, &lw) < 1e-6, "warm start moved {}", gap(&ls, &lw));
+        assert_eq!(lw.normalizer(), ls.normalizer());
+        let written: TrainConfig = read_json(&warm.path().join("train.json")).unwrap();
+        assert_eq!(written.init_from.as_deref(), Some(src.path()));
+        // The same run without the warm start begins elsewhere.
+        still.init_from = None;
+        run(&still, cold.path(), &no);
+        let lc = Localizer::load(cold.path()).unwrap();
+        assert!(gap(&ls, &lc) > 1e-2);
+        // A source with another network is refused, naming it.
+        let mut wide = still.clone();
+        wide.layers.as_mut().unwrap()[0].filters = 9;
+        wide.init_from = Some(src.path().to_path_buf());
+        let d = tempfile::tempdir().unwrap();
+        let e = fit_toy(&wide, d.path(), &mut |_| {}, &no)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&src.path().display().to_string()) && e.contains("differs"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn interrupted_then_resumed_equals_uninterrupted() {
         let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
         let mut cfg = tiny();

@@ -224,6 +224,7 @@ fn submit(
         magcli: magcli.clone(),
         version: env!("CARGO_PKG_VERSION").into(),
         base: sweep.base.clone(),
+        warm_start: sweep.warm_start,
         fingerprint: sweep.loaded.fingerprint.clone(),
         units: units.iter().map(|u| (*u).clone()).collect(),
     };
@@ -272,8 +273,31 @@ struct Task<'u> {
 }
 
 /// The Slurm launcher: submits the units not done and not queued already, then waits for
-/// them (unless `--no-wait`). Errors name the units whose tasks failed and their logs.
+/// them (unless `--no-wait`); warm-start units go in a second array once the units they
+/// start from are done (with `--no-wait`, on a later run of the same command). Errors name
+/// the units whose tasks failed and their logs.
 pub(super) fn run(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
+    let [cold, warm] = super::unit::phases(sweep, units);
+    let own = |v: Vec<&Unit>| -> Vec<Unit> { v.into_iter().cloned().collect() };
+    let (cold, warm) = (own(cold), own(warm));
+    run_units(sweep, &cold, o)?;
+    if warm.is_empty() {
+        return Ok(());
+    }
+    if cold.iter().any(|u| !u.done(sweep.out)) {
+        status(&format!(
+            "{} warm-start units wait for the networks they start from; run the same command \
+             again when those are done",
+            warm.len()
+        ));
+        return Ok(());
+    }
+    run_units(sweep, &warm, o)
+}
+
+/// Submits the units of `units` not done and not queued already, then waits for them
+/// (unless `--no-wait`).
+fn run_units(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
     std::fs::create_dir_all(sweep.out)?;
     let out = std::fs::canonicalize(sweep.out)
         .with_context(|| format!("resolving {}", sweep.out.display()))?;

@@ -110,24 +110,35 @@ impl UnitResult {
 }
 
 impl Unit {
-    /// Whether the unit's result holds everything it asks for.
+    /// A unit that only trains its network (the source of warm starts no measurement of
+    /// the sweep needs).
+    fn training_only(&self) -> bool {
+        self.measurements.is_empty() && !self.axes
+    }
+
+    /// Whether the unit's result holds everything it asks for (a training-only unit: whether
+    /// its network finished).
     pub fn done(&self, out: &Path) -> bool {
+        if self.training_only() {
+            return finished(&out.join("models").join(&self.name));
+        }
         let r = UnitResult::read(out, &self.name);
         self.measurements.iter().all(|t| r.has(t)) && (!self.axes || r.axes.is_some())
     }
 }
 
-/// The units of `todo` (one per network, in the order the plan first needs them) and of the
-/// unrotated `axes` networks.
+/// The units of `todo` (one per network, in the order the plan first needs them), of the
+/// unrotated `axes` networks, and (training only) of the warm starts' sources that neither
+/// needs.
 pub(super) fn units(sweep: &Sweep, todo: &[Measurement], axes: &[Network]) -> Result<Vec<Unit>> {
     let mut out: Vec<Unit> = Vec::new();
     let networks = todo
         .iter()
         .map(|t| (t.network, Some(t)))
         .chain(axes.iter().map(|n| (*n, None)));
-    for (network, t) in networks {
+    let index = |network: Network, out: &mut Vec<Unit>| -> Result<usize> {
         let name = sweep.unit_name(&network)?;
-        let i = match out.iter().position(|u| u.name == name) {
+        Ok(match out.iter().position(|u| u.name == name) {
             Some(i) => i,
             None => {
                 out.push(Unit {
@@ -138,13 +149,32 @@ pub(super) fn units(sweep: &Sweep, todo: &[Measurement], axes: &[Network]) -> Re
                 });
                 out.len() - 1
             }
-        };
+        })
+    };
+    for (network, t) in networks {
+        let i = index(network, &mut out)?;
         match t {
             Some(t) => out[i].measurements.push(t.clone()),
             None => out[i].axes = true,
         }
     }
+    let sources: Vec<Network> = out
+        .iter()
+        .filter_map(|u| sweep.warm_source(&u.network))
+        .collect();
+    for n in sources {
+        index(n, &mut out)?;
+    }
     Ok(out)
+}
+
+/// The units that start cold, then those that begin from another unit's network (which the
+/// first part trains): the order in which the launchers run them.
+pub(super) fn phases<'u>(sweep: &Sweep, units: &'u [Unit]) -> [Vec<&'u Unit>; 2] {
+    let (cold, warm) = units
+        .iter()
+        .partition(|u| sweep.warm_source(&u.network).is_none());
+    [cold, warm]
 }
 
 impl Sweep<'_> {
@@ -200,12 +230,18 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit, stop: &AtomicBool) -> Result<Ran
     let mut res = UnitResult::read(sweep.out, &u.name);
     let todo: Vec<&Measurement> = u.measurements.iter().filter(|t| !res.has(t)).collect();
     let axes = u.axes && res.axes.is_none();
-    if todo.is_empty() && !axes {
+    if todo.is_empty() && !axes && !u.training_only() {
         return Ok(Ran::AlreadyDone);
     }
     let Some(trained) = sweep.train(&u.network, stop)? else {
         return Ok(Ran::Paused);
     };
+    if u.training_only() {
+        return Ok(Ran::Measured {
+            trained,
+            measurements: 0,
+        });
+    }
     let loc = Localizer::load(&sweep.model_job(&u.network)?.1)?;
     for t in &todo {
         let Measured {
@@ -239,7 +275,16 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit, stop: &AtomicBool) -> Result<Ran
 /// no core idles while a unit trains. The figures are the same: a training resumes from its
 /// checkpoint to the same weights, and gives the same numbers on 1 to 4 threads.
 pub(super) fn run_local(sweep: &mut Sweep, units: &[Unit], jobs: usize) -> Result<()> {
-    let todo: Vec<&Unit> = units.iter().filter(|u| !u.done(sweep.out)).collect();
+    let [cold, warm] = phases(sweep, units);
+    for phase in [cold, warm] {
+        let todo: Vec<&Unit> = phase.into_iter().filter(|u| !u.done(sweep.out)).collect();
+        run_phase(sweep, todo, jobs)?;
+    }
+    Ok(())
+}
+
+/// [`run_local`] on units that do not wait for each other.
+fn run_phase(sweep: &mut Sweep, todo: Vec<&Unit>, jobs: usize) -> Result<()> {
     if todo.is_empty() {
         return Ok(());
     }
@@ -399,6 +444,9 @@ pub(super) struct Plan {
     pub version: String,
     /// The base training job of the sweep.
     pub base: TrainJob,
+    /// `--warm-start` (absent in plans written before it: false).
+    #[serde(default)]
+    pub warm_start: bool,
     /// Fingerprint of the data the plan was made on.
     pub fingerprint: String,
     /// The units, by array task id.
@@ -429,6 +477,7 @@ pub(super) fn run_task(plan_path: &Path, index: usize) -> Result<()> {
     })?;
     let started = Instant::now();
     let mut sweep = Sweep::open(plan.base.clone(), &plan.out)?;
+    sweep.warm_start = plan.warm_start;
     if sweep.loaded.fingerprint != plan.fingerprint || sweep.unit_name(&u.network)? != u.name {
         return Err(usage(format!(
             "unit {index} ({}): the data on {host} differ from those the sweep was planned on",
