@@ -108,31 +108,7 @@ pub fn run(a: &PlotArgs) -> Result<()> {
                 .input
                 .as_ref()
                 .ok_or_else(|| usage("plot sweep needs --input DIR/sweep.csv"))?;
-            let rows = magcore::sweep::read_rows(input)?;
-            let mut keys: Vec<_> = rows
-                .iter()
-                .map(|r| (r.scenario, r.features, r.model.as_str()))
-                .collect();
-            keys.sort_by_key(|&(s, f, m)| (s, f.name(), m));
-            keys.dedup();
-            // Seed mean per curve, the seed range as a band.
-            let series: Vec<Series> = keys
-                .into_iter()
-                .map(|(s, f, m)| Series {
-                    band: magcore::sweep::curve_band(&rows, s, f, m),
-                    ..Series::new(
-                        format!("{s} {f} {m}"),
-                        magcore::sweep::curve(&rows, s, f, m),
-                    )
-                })
-                .collect();
-            plot::line_chart(
-                &a.out,
-                "test error vs rotation σ",
-                "σ (degrees)",
-                "mean Euclidean error (m)",
-                &series,
-            )?;
+            sweep_chart(input, &a.out)?;
         }
         "threshold-map" => {
             let input = a.input.as_ref().ok_or_else(|| {
@@ -149,5 +125,36 @@ pub fn run(a: &PlotArgs) -> Result<()> {
         }
     }
     eprintln!("wrote {}", a.out.display());
+    Ok(())
+}
+
+/// The sweep's curves: test error against σ per (scenario, input, network), the seed mean
+/// with the seed range as a band.
+fn sweep_chart(input: &std::path::Path, out: &std::path::Path) -> Result<()> {
+    let rows = magcore::sweep::read_rows(input)?;
+    let mut keys: Vec<_> = rows
+        .iter()
+        .map(|r| (r.scenario, r.features, r.model.as_str()))
+        .collect();
+    keys.sort_by_key(|&(s, f, m)| (s, f.name(), m));
+    keys.dedup();
+    // Seed mean per curve, the seed range as a band.
+    let series: Vec<Series> = keys
+        .into_iter()
+        .map(|(s, f, m)| Series {
+            band: magcore::sweep::curve_band(&rows, s, f, m),
+            ..Series::new(
+                format!("{s} {f} {m}"),
+                magcore::sweep::curve(&rows, s, f, m),
+            )
+        })
+        .collect();
+    plot::line_chart(
+        out,
+        "test error vs rotation σ",
+        "σ (degrees)",
+        "mean Euclidean error (m)",
+        &series,
+    )?;
     Ok(())
 }

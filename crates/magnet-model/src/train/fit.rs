@@ -20,6 +20,7 @@ use super::checkpoint::{CheckpointState, Progress, resume};
 use super::config::{EpochReport, Loss, TrainConfig, TrainOutcome, ValidTrainConfig};
 use super::epoch_seed;
 use super::schedule::LrState;
+use super::warm_start::starting_point;
 use crate::artifact::{self, ArtifactConfig, write_json};
 use crate::error::{ModelError, Result};
 use crate::network::{Network, NetworkConfig};
@@ -170,45 +171,6 @@ struct Run<'a> {
     init_weights: Option<Vec<u8>>,
 }
 
-/// The finished run a warm start begins from: its weights and normalizer, checked against
-/// the network and pipeline of this run.
-fn warm_start(
-    dir: &Path,
-    network: &NetworkConfig,
-    pipeline: &Pipeline,
-    len: usize,
-) -> Result<(Vec<u8>, Normalizer)> {
-    let art = artifact::load(dir)?;
-    let c = &art.config;
-    let bad = |what: String| {
-        ModelError::Input(format!(
-            "init_from {}: {what}; a warm start needs the network and features of this run",
-            dir.display()
-        ))
-    };
-    if c.network != *network {
-        return Err(bad(format!(
-            "its network (`{}`, {} input channels) differs from this run's ({} input channels)",
-            c.arch,
-            c.network.in_channels(),
-            network.in_channels()
-        )));
-    }
-    if c.pipeline != *pipeline {
-        return Err(bad(format!(
-            "its pipeline is {:?}, this run's {pipeline:?}",
-            c.pipeline
-        )));
-    }
-    if c.window.len != len {
-        return Err(bad(format!(
-            "its windows are {} samples, this run's {len}",
-            c.window.len
-        )));
-    }
-    Ok((artifact::weights_bytes(&art.network)?, c.normalizer.clone()))
-}
-
 /// How an epoch's batches ended.
 enum BatchesEnd {
     /// Every batch was done.
@@ -233,16 +195,7 @@ pub fn fit(
     stop: &AtomicBool,
 ) -> Result<TrainOutcome> {
     let network = check_sets(p, pipeline, &train_set, &val_set)?;
-    let (init_weights, nz) = match &p.init_from {
-        Some(dir) => {
-            let (w, nz) = warm_start(dir, &network, pipeline, p.window.len)?;
-            (Some(w), nz)
-        }
-        None => {
-            let train_ids: Vec<usize> = (0..train_set.len()).collect();
-            (None, Normalizer::fit(&train_set, &train_ids)?)
-        }
-    };
+    let (init_weights, nz) = starting_point(p, &network, pipeline, &train_set)?;
     let run = Run {
         p,
         pipeline,

@@ -22,6 +22,7 @@ mod checkpoint;
 pub mod config;
 mod fit;
 mod schedule;
+mod warm_start;
 
 pub use checkpoint::CHECKPOINT_DIR;
 pub use config::{EpochReport, Loss, TrainConfig, TrainOutcome, ValRotation, ValidTrainConfig};
