@@ -63,6 +63,18 @@ pub fn train_on(
     }
 }
 
+/// The summed `seconds` of the epochs in a run's metrics.jsonl (each epoch's training and
+/// validation, a resumed epoch's earlier part included); `None` when it has no epoch.
+fn epochs_seconds(path: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let secs: Vec<f64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["seconds"].as_f64())
+        .collect();
+    (!secs.is_empty()).then(|| secs.iter().sum())
+}
+
 /// What [`train_until`] ended with.
 pub enum Trained {
     /// Trained (or stopped by Ctrl-C) and scored: the metrics of `metrics.json`.
@@ -91,7 +103,9 @@ pub fn train_until(
     }
     let started = Instant::now();
     let outcome = fit(job, prepared, split, dir, stop)?;
-    let train_seconds = started.elapsed().as_secs_f64();
+    // Over every session of the run: a resumed run's wall time here is only this session's.
+    let train_seconds = epochs_seconds(&dir.join("metrics.jsonl"))
+        .unwrap_or_else(|| started.elapsed().as_secs_f64());
     if outcome.interrupted && !interrupt_flag().load(Ordering::SeqCst) {
         return Ok(Trained::Paused);
     }

@@ -485,6 +485,25 @@ mod tests {
     }
 
     #[test]
+    fn a_run_written_before_numerics_existed_loads_and_predicts_the_same() {
+        let (dir, mem) = saved(FeatureSet::Inv);
+        let path = dir.path().join(artifact::CONFIG_FILE);
+        let mut cfg: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        let removed = cfg["network"].as_object_mut().unwrap().remove("numerics");
+        assert_eq!(removed.as_ref().and_then(|v| v.as_str()), Some("fast"));
+        std::fs::write(&path, serde_json::to_vec(&cfg).unwrap()).unwrap();
+        let old = Localizer::load(dir.path()).unwrap();
+        assert_eq!(old.config(), mem.config());
+        let set = toy_set(3, 40, 5);
+        let refs = set.windows(old.window(), None);
+        assert_eq!(
+            old.predict_set(&set, &refs).unwrap(),
+            mem.predict_set(&set, &refs).unwrap()
+        );
+    }
+
+    #[test]
     fn feature_mismatch_is_a_clear_error() {
         let (_d, loc) = saved(FeatureSet::Inv);
         assert!(loc.check_features(FeatureSet::Inv).is_ok());

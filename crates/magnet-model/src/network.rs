@@ -66,13 +66,50 @@ magcore::named_enum!(Arch, key = "arch", error = ModelError, {
 });
 
 /// Everything needed to rebuild a [`Network`] (stored in an artifact's config.json).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// Configs written before a MagNet field with a default existed still read: a missing
+/// `numerics` (added 2026-12-23) is `fast`, the order every earlier network summed in.
+///
+/// ```
+/// use magnet_model::{Numerics, network::NetworkConfig};
+/// let old = r#"{"kind": "magnet", "in_channels": 2, "hidden": 64, "imp": "dilated",
+///               "layers": [{"filters": 4, "kernel": 3, "dilation": 1}]}"#;
+/// let NetworkConfig::MagNet(c) = serde_json::from_str(old).unwrap() else { panic!() };
+/// assert_eq!(c.numerics, Numerics::Fast);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum NetworkConfig {
     /// MagNet-style conv stack (S, XL, CNN baseline, user tables).
     MagNet(MagNetConfig),
     /// LSTM regressor.
     Lstm(LstmRegressorConfig),
+}
+
+/// [`NetworkConfig`] as serde reads it, once the defaults of older files are filled in.
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum NetworkConfigFile {
+    MagNet(MagNetConfig),
+    Lstm(LstmRegressorConfig),
+}
+
+impl<'de> Deserialize<'de> for NetworkConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        // burn's `Config` derive gives its fields no serde defaults, so they are filled here.
+        let mut v = serde_json::Value::deserialize(d)?;
+        if let Some(o) = v.as_object_mut()
+            && o.get("kind").and_then(serde_json::Value::as_str) == Some("magnet")
+        {
+            o.entry("numerics").or_insert_with(|| "fast".into());
+        }
+        Ok(
+            match serde_json::from_value(v).map_err(serde::de::Error::custom)? {
+                NetworkConfigFile::MagNet(c) => NetworkConfig::MagNet(c),
+                NetworkConfigFile::Lstm(c) => NetworkConfig::Lstm(c),
+            },
+        )
+    }
 }
 
 impl NetworkConfig {

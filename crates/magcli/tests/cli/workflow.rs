@@ -762,6 +762,21 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
     assert!(epochs.len() <= 5, "{epochs:?}");
     epochs.dedup();
     assert_eq!(epochs, vec![1, 2, 3, 4]);
+    // The training's seconds count the epochs before the kill too.
+    let seconds: f64 = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["seconds"]
+                .as_f64()
+                .unwrap()
+        })
+        .sum();
+    let recorded = m["train_seconds"].as_f64().unwrap();
+    assert!(
+        (recorded - seconds).abs() < 1e-6,
+        "{recorded} s, epochs {seconds} s"
+    );
     // The artifact is complete and loads.
     magcli()
         .args(["eval", "--model"])
