@@ -20,6 +20,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use magcore::sweep::Threshold;
 use serde::Deserialize;
 
 use crate::exit::usage;
@@ -44,6 +45,12 @@ fn default_scenario() -> String {
 
 fn default_model() -> String {
     "s".into()
+}
+
+/// The part of a sweep's threshold.json the map reads.
+#[derive(Deserialize)]
+struct ThresholdFile {
+    thresholds: Vec<Threshold>,
 }
 
 /// One level of the setting: its measured value and the sweep run on it.
@@ -121,26 +128,18 @@ fn point(map: &Path, base: &Path, level: &Level, scenario: &str, model: &str) ->
     };
     let text = std::fs::read_to_string(&file)
         .map_err(|e| bad(format!("{}: {e} (has its sweep run?)", file.display())))?;
-    let json: serde_json::Value =
+    let parsed: ThresholdFile =
         serde_json::from_str(&text).map_err(|e| bad(format!("{}: {e}", file.display())))?;
-    let entry = json["thresholds"]
-        .as_array()
-        .and_then(|a| {
-            a.iter()
-                .find(|t| t["scenario"] == scenario && t["model"] == model)
-        })
+    let entry = parsed
+        .thresholds
+        .into_iter()
+        .find(|t| t.scenario.to_string() == scenario && t.model == model)
         .ok_or_else(|| {
             bad(format!(
                 "{}: expected a threshold of scenario `{scenario}` and model `{model}`",
                 file.display()
             ))
         })?;
-    let deg = |v: &serde_json::Value| v.as_f64();
-    let per_seed_deg = entry["per_seed_deg"]
-        .as_array()
-        .map(|a| a.iter().map(deg).collect())
-        .unwrap_or_default();
-    let bracket = &entry["bracket_deg"];
     let rows = magcore::sweep::read_rows(&dir.join("sweep.csv"))?;
     let grid_max_deg = rows
         .iter()
@@ -156,9 +155,9 @@ fn point(map: &Path, base: &Path, level: &Level, scenario: &str, model: &str) ->
     Ok(MapPoint {
         name: level.name.clone(),
         x: level.x,
-        threshold_deg: deg(&entry["threshold_deg"]),
-        per_seed_deg,
-        bracket_deg: [deg(&bracket[0]), deg(&bracket[1])],
+        threshold_deg: entry.threshold_deg,
+        per_seed_deg: entry.per_seed_deg,
+        bracket_deg: entry.bracket_deg,
         grid_max_deg,
     })
 }
@@ -258,8 +257,12 @@ mod tests {
             dir.join("threshold.json"),
             format!(
                 r#"{{"thresholds": [
-                  {{"scenario": "test", "model": "knn", "threshold_deg": 9.0, "per_seed_deg": [9.0], "bracket_deg": [null, null]}},
-                  {{"scenario": "test", "model": "s", "threshold_deg": {threshold}, "per_seed_deg": {per_seed}, "bracket_deg": [1.0, 4.0]}}
+                  {{"scenario": "test", "model": "knn", "threshold_deg": 9.0, "seeds": [0], "per_seed_deg": [9.0],
+                    "range_deg": [9.0, 9.0], "seeds_without_crossing": 0, "per_seed_bracket_deg": [[null, null]],
+                    "bracket_deg": [null, null], "verdict": null}},
+                  {{"scenario": "test", "model": "s", "threshold_deg": {threshold}, "seeds": [0], "per_seed_deg": {per_seed},
+                    "range_deg": null, "seeds_without_crossing": 0, "per_seed_bracket_deg": [[1.0, 4.0]],
+                    "bracket_deg": [1.0, 4.0], "verdict": null}}
                 ]}}"#
             ),
         )

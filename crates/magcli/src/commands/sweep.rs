@@ -108,8 +108,9 @@ struct Sweep<'a> {
 }
 
 impl<'a> Sweep<'a> {
-    /// Loads the data of the base training job; results go under `out`.
-    fn open(base: TrainJob, out: &'a Path) -> Result<Sweep<'a>> {
+    /// Loads the data of the base training job; results go under `out`; `warm_start` as
+    /// `--warm-start`.
+    fn open(base: TrainJob, out: &'a Path, warm_start: bool) -> Result<Sweep<'a>> {
         let loaded = base.load()?;
         // Fails here, before any unit runs, when the split cannot be drawn.
         loaded.split(&base.split, &loaded.ids(), base.train.seed)?;
@@ -118,7 +119,7 @@ impl<'a> Sweep<'a> {
             loaded,
             prepared: BTreeMap::new(),
             out,
-            warm_start: false,
+            warm_start,
         })
     }
 
@@ -400,8 +401,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
             dir.display()
         )));
     }
-    let mut sweep = Sweep::open(base, &a.out)?;
-    sweep.warm_start = a.warm_start;
+    let mut sweep = Sweep::open(base, &a.out, a.warm_start)?;
     std::fs::create_dir_all(&a.out)?;
     rundir::write_record(
         &a.out,

@@ -1,7 +1,7 @@
 //! The threshold angles of a sweep: where the raw (3D) curve crosses above the invariant
 //! (2D) one, per seed, the bracket that the rows' bootstrap intervals give it, and the
 //! verdict against the paper's threshold.
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::curve::{crossing, curve, min_max};
 use super::{Row, Scenario};
@@ -52,7 +52,7 @@ impl PaperBuilding {
 }
 
 /// Our threshold against the paper's.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Verdict {
     /// The paper's angle lies inside the bracket, and the bracket is resolved on the sides it
@@ -73,8 +73,9 @@ crate::named_enum!(Verdict, key = "verdict", error = crate::error::Error, {
 });
 
 /// The threshold angle of one (scenario, model): where its raw curve crosses above its inv
-/// curve. Serialized as an entry of threshold.json (keys in alphabetical order there).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// curve. Serialized as an entry of threshold.json (keys in alphabetical order there), and
+/// read back from it by programs that use a sweep's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Threshold {
     /// Rotation scenario.
     pub scenario: Scenario,

@@ -278,8 +278,6 @@ struct Task<'u> {
 /// the units whose tasks failed and their logs.
 pub(super) fn run(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
     let [cold, warm] = super::unit::phases(sweep, units);
-    let own = |v: Vec<&Unit>| -> Vec<Unit> { v.into_iter().cloned().collect() };
-    let (cold, warm) = (own(cold), own(warm));
     run_units(sweep, &cold, o)?;
     if warm.is_empty() {
         return Ok(());
@@ -297,7 +295,7 @@ pub(super) fn run(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()>
 
 /// Submits the units of `units` not done and not queued already, then waits for them
 /// (unless `--no-wait`).
-fn run_units(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
+fn run_units(sweep: &Sweep, units: &[&Unit], o: &SlurmOptions) -> Result<()> {
     std::fs::create_dir_all(sweep.out)?;
     let out = std::fs::canonicalize(sweep.out)
         .with_context(|| format!("resolving {}", sweep.out.display()))?;
@@ -312,7 +310,7 @@ fn run_units(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
         for s in &subs.submissions {
             for (index, name) in s.units.iter().enumerate() {
                 let queued = q.contains_key(&(s.job.clone(), index));
-                if let Some(unit) = units.iter().find(|u| &u.name == name)
+                if let Some(&unit) = units.iter().find(|u| &u.name == name)
                     && queued
                     && !tasks.iter().any(|t| t.unit.name == *name)
                 {
@@ -327,6 +325,7 @@ fn run_units(sweep: &Sweep, units: &[Unit], o: &SlurmOptions) -> Result<()> {
     }
     let missing: Vec<&Unit> = units
         .iter()
+        .copied()
         .filter(|u| !tasks.iter().any(|t| t.unit.name == u.name) && !u.done(&out))
         .collect();
     if !missing.is_empty() {

@@ -476,8 +476,7 @@ pub(super) fn run_task(plan_path: &Path, index: usize) -> Result<()> {
         ))
     })?;
     let started = Instant::now();
-    let mut sweep = Sweep::open(plan.base.clone(), &plan.out)?;
-    sweep.warm_start = plan.warm_start;
+    let mut sweep = Sweep::open(plan.base.clone(), &plan.out, plan.warm_start)?;
     if sweep.loaded.fingerprint != plan.fingerprint || sweep.unit_name(&u.network)? != u.name {
         return Err(usage(format!(
             "unit {index} ({}): the data on {host} differ from those the sweep was planned on",
