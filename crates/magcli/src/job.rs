@@ -165,6 +165,7 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
             Some(n) => Some(n),
             None => d.epoch_stride,
         },
+        ema: f.ema.or(d.ema),
         max_train_windows: f.max_train_windows.or(d.max_train_windows),
         max_val_windows: f.max_val_windows.or(d.max_val_windows),
         init_from: f.init_from.clone().or(d.init_from),

@@ -125,6 +125,11 @@ pub struct TrainSettings {
          --stride [default: {}]",
         TrainConfig::DEFAULT_EPOCH_STRIDE.map_or(0, |n| n)))]
     pub epoch_stride: Option<usize>,
+    /// Averaged weights: validate, keep and write an exponential moving average of the
+    /// parameters with this decay per step (0.999: about the last 1,000 steps) instead of
+    /// the raw weights [default: none].
+    #[arg(long, value_name = "DECAY")]
+    pub ema: Option<f64>,
     /// Order of the network's sums: fast (this CPU's fastest kernels; a figure repeats to
     /// the digit on one machine) or reproducible (one fixed order: the same figures on every
     /// x86-64 machine, slower) [default: fast].

@@ -2,10 +2,12 @@
 //! `state.json`), written after every epoch and on interruption, replaced atomically.
 use std::path::Path;
 
+use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use magcore::normalize::Normalizer;
 use serde::{Deserialize, Serialize};
 
+use super::average::Average;
 use super::config::TrainConfig;
 use super::schedule::LrState;
 use crate::artifact::{self, read_json, write_json};
@@ -14,6 +16,9 @@ use crate::network::{Network, NetworkConfig};
 
 /// Directory of the resumable checkpoint inside a run directory.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
+
+/// The averaged weights inside the checkpoint.
+const EMA_FILE: &str = "ema.bpk";
 
 /// Resumable state (checkpoint/state.json).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,6 +41,9 @@ pub(super) struct CheckpointState {
     /// The learning-rate schedule's state (reduce-on-plateau); absent in older checkpoints.
     #[serde(default)]
     pub(super) lr_state: Option<LrState>,
+    /// Optimizer steps in the averaged weights (`config.ema`; 0 without).
+    #[serde(default)]
+    pub(super) ema_steps: u64,
     /// Shuffle seed of each epoch is `epoch_seed(config.seed, epoch)`.
     pub(super) seed_schedule: String,
 }
@@ -45,6 +53,8 @@ pub(super) struct Checkpoint {
     pub(super) model: Vec<u8>,
     pub(super) optim: Vec<u8>,
     pub(super) best: Option<Vec<u8>>,
+    /// The averaged weights (`config.ema`).
+    pub(super) ema: Option<Vec<u8>>,
 }
 
 fn checkpoint_write(run_dir: &Path, ck: &Checkpoint) -> Result<()> {
@@ -58,6 +68,9 @@ fn checkpoint_write(run_dir: &Path, ck: &Checkpoint) -> Result<()> {
     magcore::durable::write_atomic(&tmp.join("optim.bpk"), &ck.optim)?;
     if let Some(best) = &ck.best {
         magcore::durable::write_atomic(&tmp.join("best.bpk"), best)?;
+    }
+    if let Some(ema) = &ck.ema {
+        magcore::durable::write_atomic(&tmp.join(EMA_FILE), ema)?;
     }
     write_json(&tmp.join("state.json"), &ck.state)?;
     magcore::durable::replace_dir(&tmp, &dir, &old)?;
@@ -81,11 +94,17 @@ pub(super) fn checkpoint_read(run_dir: &Path) -> Result<Option<Checkpoint>> {
     } else {
         None
     };
+    let ema = if dir.join(EMA_FILE).exists() {
+        Some(read(EMA_FILE)?)
+    } else {
+        None
+    };
     Ok(Some(Checkpoint {
         state,
         model: read("model.bpk")?,
         optim: read("optim.bpk")?,
         best,
+        ema,
     }))
 }
 
@@ -111,9 +130,21 @@ pub(super) struct Progress {
     pub(super) optim: ModuleOptimizer,
     pub(super) st: CheckpointState,
     pub(super) best: Option<Vec<u8>>,
+    /// The averaged weights, when the run has them (`config.ema`).
+    pub(super) average: Option<Average>,
 }
 
 impl Progress {
+    /// The network to validate and keep: the averaged weights when the run has them, else
+    /// the raw ones (without autodiff).
+    pub(super) fn validated(&self) -> Network {
+        let raw = self.model.valid();
+        match &self.average {
+            Some(avg) => avg.network(raw),
+            None => raw,
+        }
+    }
+
     /// Writes the checkpoint of this progress into `run_dir`.
     pub(super) fn save(&self, run_dir: &Path) -> Result<()> {
         let ck_path = run_dir.join(CHECKPOINT_DIR);
@@ -122,11 +153,19 @@ impl Progress {
             .into_bytes()
             .map_err(|e| ModelError::record(ck_path.join("optim.bpk"), e))?
             .to_vec();
+        let ema = match &self.average {
+            Some(_) => Some(artifact::weights_bytes(&self.validated())?),
+            None => None,
+        };
         let ck = Checkpoint {
-            state: self.st.clone(),
+            state: CheckpointState {
+                ema_steps: self.average.as_ref().map_or(0, |a| a.steps),
+                ..self.st.clone()
+            },
             model: artifact::weights_bytes(&self.model)?,
             optim,
             best: self.best.clone(),
+            ema,
         };
         checkpoint_write(run_dir, &ck)
     }
@@ -174,6 +213,20 @@ pub(super) fn resume(
         .optim
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(ck.optim))
         .map_err(|e| ModelError::record(ck_path.join("optim.bpk"), e))?;
+    let average = match (resolved.ema, &ck.ema) {
+        (None, _) => None,
+        (Some(decay), Some(bytes)) => {
+            let path = ck_path.join(EMA_FILE);
+            let net = artifact::network_from_bytes(network, bytes, device, &path)?;
+            Some(Average::new(decay, ck.state.ema_steps, &net))
+        }
+        (Some(_), None) => {
+            return Err(ModelError::config(
+                "resume",
+                format!("{} has no {EMA_FILE} for `ema`", ck_path.display()),
+            ));
+        }
+    };
     let st = CheckpointState {
         config: resolved.clone(),
         ..ck.state
@@ -184,6 +237,7 @@ pub(super) fn resume(
             optim,
             st,
             best: ck.best,
+            average,
         },
         true,
     ))

@@ -97,6 +97,8 @@ impl TrainConfig {
     /// Training windows per epoch: the fixed `window.stride` grid (None), or drawn anew
     /// every epoch at this stride from random offsets ([`TrainConfig::epoch_stride`]).
     pub const DEFAULT_EPOCH_STRIDE: Option<usize> = None;
+    /// Averaged weights ([`TrainConfig::ema`]): none, the raw weights are validated.
+    pub const DEFAULT_EMA: Option<f64> = None;
     /// Validation under the training rotation.
     pub const DEFAULT_VAL_ROTATION: ValRotation = ValRotation::Train;
 }
@@ -203,6 +205,12 @@ pub struct TrainConfig {
     /// `window.stride`. None (left out of the serialized config): the fixed grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub epoch_stride: Option<usize>,
+    /// Averaged weights: the decay in (0, 1) of an exponential moving average of the
+    /// parameters, moved after every step (0.999: about the last 1,000 steps). The average
+    /// is validated, kept as the best weights and written as the network. None (left out
+    /// of the serialized config): the raw weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema: Option<f64>,
     /// Random subset of at most this many training windows (fixed for the run).
     #[serde(default)]
     pub max_train_windows: Option<usize>,
@@ -262,6 +270,7 @@ impl TrainConfig {
             rotation_redraw: false,
             augment: Augment::default(),
             epoch_stride: Self::DEFAULT_EPOCH_STRIDE,
+            ema: Self::DEFAULT_EMA,
             max_train_windows: None,
             max_val_windows: None,
             conv_impl: ConvImpl::default(),
@@ -329,6 +338,11 @@ impl TrainConfig {
                  max_train_windows"
                     .into(),
             ));
+        }
+        if let Some(d) = self.ema
+            && !(d > 0.0 && d < 1.0)
+        {
+            return Err(err("ema", format!("{d} is not in (0, 1)")));
         }
         for (key, v) in [
             ("epoch_stride", self.epoch_stride),

@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -16,6 +15,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_pcg::Pcg64Mcg;
 
+use super::average::Average;
 use super::checkpoint::{CheckpointState, Progress, resume};
 use super::config::{EpochReport, Loss, TrainConfig, TrainOutcome, ValidTrainConfig};
 use super::epoch_seed;
@@ -364,10 +364,16 @@ impl Run<'_> {
                 best_mae_m: None,
                 bad_epochs: 0,
                 lr_state: Some(LrState::new(p.lr)),
+                ema_steps: 0,
                 seed_schedule: "epoch e shuffles with Pcg64Mcg(seed ^ (e+1)*0x9E3779B97F4A7C15)"
                     .into(),
             },
             best: None,
+            average: None,
+        };
+        let fresh = Progress {
+            average: p.ema.map(|decay| Average::new(decay, 0, &fresh.model)),
+            ..fresh
         };
         if p.resume {
             let (prog, resumed) = resume(
@@ -456,6 +462,9 @@ impl Run<'_> {
             let grads = GradientsParams::from_grads(loss.backward(), &prog.model);
             prog.st.loss_sum += loss.into_scalar::<f32>() as f64 * n as f64;
             prog.model = prog.optim.step(lr, prog.model, grads);
+            if let Some(avg) = prog.average.as_mut() {
+                avg.update(&prog.model);
+            }
             prog.st.seen += n;
             prog.st.next_batch = b + 1;
             if stop.load(Ordering::Relaxed) && prog.st.next_batch < n_batches {
@@ -474,13 +483,13 @@ impl Run<'_> {
         prior_seconds: f64,
         t0: Instant,
     ) -> Result<EpochReport> {
+        let validated = prog.validated();
         let st = &mut prog.st;
         let val_mae = if val.refs.is_empty() {
             None
         } else {
-            let v = prog.model.valid();
             let (out, _, _) = predict_normalized_embed(
-                &v,
+                &validated,
                 &val.set,
                 &val.refs,
                 self.p.window.len,
@@ -497,7 +506,7 @@ impl Run<'_> {
             st.best_mae_m = Some(score);
             st.best_epoch = st.epoch + 1;
             st.bad_epochs = 0;
-            prog.best = Some(artifact::weights_bytes(&prog.model.valid())?);
+            prog.best = Some(artifact::weights_bytes(&validated)?);
         } else {
             st.bad_epochs += 1;
         }

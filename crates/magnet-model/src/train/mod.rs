@@ -6,8 +6,9 @@
 //! filled into one reusable buffer by [`SequenceSet::fill_inputs`]. Features are computed
 //! once, unless `rotation_redraw` draws a new training rotation every epoch.
 //!
-//! Four parts: [`config`] (settings and reports), `schedule` (the learning rate,
-//! [`Schedule`]), `checkpoint` (the resumable state) and `fit` (the loop, [`fit()`]).
+//! The parts: [`config`] (settings and reports), `schedule` (the learning rate,
+//! [`Schedule`]), `average` (averaged weights, `TrainConfig::ema`), `checkpoint` (the
+//! resumable state), `warm_start` and `fit` (the loop, [`fit()`]).
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
@@ -18,6 +19,7 @@ use magcore::window::SequenceSet;
 
 use crate::error::{ModelError, Result};
 
+mod average;
 mod checkpoint;
 pub mod config;
 mod fit;
@@ -367,6 +369,34 @@ mod tests {
         };
         assert_eq!(lines(a.path()), 2);
         assert_eq!(lines(b.path()), 2);
+    }
+
+    #[test]
+    fn averaged_run_resumed_equals_uninterrupted_and_writes_the_average() {
+        let (a, b, c) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
+        let mut cfg = tiny();
+        cfg.patience = 0;
+        run(&cfg, c.path(), &AtomicBool::new(false));
+        cfg.ema = Some(0.9);
+        run(&cfg, a.path(), &AtomicBool::new(false));
+        // Interrupted after the first batch: the checkpoint holds the average so far.
+        let cut = run(&cfg, b.path(), &AtomicBool::new(true));
+        assert!(cut.interrupted);
+        assert!(b.path().join(CHECKPOINT_DIR).join("ema.bpk").exists());
+        cfg.resume = true;
+        run(&cfg, b.path(), &AtomicBool::new(false));
+        let (la, _) = same_weights(a.path(), b.path());
+        // The written network is the average, not the raw weights of the same steps.
+        let raw: Vec<f32> = params_of(Localizer::load(c.path()).unwrap().network());
+        assert_ne!(params_of(la.network()), raw, "the average changed nothing");
+        let t: TrainConfig = read_json(&a.path().join("train.json")).unwrap();
+        assert_eq!(t.ema, Some(0.9));
+        cfg.ema = Some(1.0);
+        assert!(cfg.check().unwrap_err().to_string().contains("`ema`"));
     }
 
     #[test]
