@@ -165,7 +165,11 @@ pub(crate) fn resolve_train(f: &TrainSettings) -> Result<TrainConfig> {
             Some(n) => Some(n),
             None => d.epoch_stride,
         },
-        ema: f.ema.or(d.ema),
+        ema: match f.ema {
+            Some(0.0) => None,
+            Some(decay) => Some(decay),
+            None => d.ema,
+        },
         max_train_windows: f.max_train_windows.or(d.max_train_windows),
         max_val_windows: f.max_val_windows.or(d.max_val_windows),
         init_from: f.init_from.clone().or(d.init_from),
@@ -262,5 +266,19 @@ mod tests {
             },
             d
         );
+    }
+
+    #[test]
+    fn ema_zero_means_the_raw_weights_and_absent_means_the_default() {
+        let ema = |v: Option<f64>| {
+            let f = TrainSettings {
+                ema: v,
+                ..Default::default()
+            };
+            resolve_train(&f).unwrap().ema
+        };
+        assert_eq!(ema(None), TrainConfig::DEFAULT_EMA);
+        assert_eq!(ema(Some(0.0)), None);
+        assert_eq!(ema(Some(0.99)), Some(0.99));
     }
 }

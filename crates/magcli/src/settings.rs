@@ -127,8 +127,12 @@ pub struct TrainSettings {
     pub epoch_stride: Option<usize>,
     /// Averaged weights: validate, keep and write an exponential moving average of the
     /// parameters with this decay per step (0.999: about the last 1,000 steps) instead of
-    /// the raw weights [default: none].
-    #[arg(long, value_name = "DECAY")]
+    /// the raw weights; 0 = the raw weights.
+    #[arg(long, value_name = "DECAY", help = format!(
+        "Averaged weights: validate, keep and write an exponential moving average of the \
+         parameters with this decay per step (0.999: about the last 1,000 steps) instead of \
+         the raw weights; 0 = the raw weights [default: {}]",
+        TrainConfig::DEFAULT_EMA.map_or(0.0, |d| d)))]
     pub ema: Option<f64>,
     /// Order of the network's sums: fast (this CPU's fastest kernels; a figure repeats to
     /// the digit on one machine) or reproducible (one fixed order: the same figures on every

@@ -1,21 +1,25 @@
 //! The time-to-accuracy benchmark of issue 33 (hours of training: not in CI). For each model
-//! and seed it trains today's schedule (the reference) and a candidate (the reference plus
+//! and seed it trains the schedule of 2026-12-23 (the reference: batches of 64, the raw
+//! weights, at most 60 epochs, [`REFERENCE`]) and a candidate (today's defaults plus
 //! `TTA_FLAGS`) with `magcli train --building sim-csl-paths --features inv`, then prints, per
 //! pair, the seconds of training until the validation error first comes within 5 % of the
 //! reference's best, and both test errors. Run it alone on the machine (it times training):
 //!
 //! ```sh
-//! TTA_FLAGS="--batch-size 16" TTA_OUT=runs/tta cargo test --release -p magcli --test cli \
+//! TTA_OUT=runs/tta cargo test --release -p magcli --test cli \
 //!     -- --ignored time_to_accuracy --nocapture
 //! ```
 //!
-//! `TTA_MODELS` (default `s`; `s,xl`), `TTA_SEEDS` (default 3), `TTA_OUT` (default
-//! `runs/tta`; finished runs there are reused, so the reference trains once). The seconds are
-//! the sum of the epochs' training seconds of `metrics.jsonl` (validation excluded), on every
-//! core of the machine.
+//! `TTA_FLAGS` (default none: the defaults themselves), `TTA_MODELS` (default `s`; `s,xl`),
+//! `TTA_SEEDS` (default 3), `TTA_OUT` (default `runs/tta`; finished runs there are reused, so
+//! the reference trains once). The seconds are the sum of the epochs' training seconds of
+//! `metrics.jsonl` (validation excluded), on every core of the machine.
 use std::path::{Path, PathBuf};
 
 use crate::common::ok;
+
+/// The flags that turn today's defaults back into the schedule of 2026-12-23.
+const REFERENCE: &[&str] = &["--batch-size", "64", "--ema", "0", "--epochs", "60"];
 
 /// Per-epoch (cumulative training seconds, validation error) of a run directory.
 fn curve(run: &Path) -> Vec<(f64, f64)> {
@@ -67,10 +71,11 @@ fn time_to_accuracy() {
     let out = PathBuf::from(env("TTA_OUT", "runs/tta"));
     let seeds: u64 = env("TTA_SEEDS", "3").parse().expect("TTA_SEEDS: a count");
     let label = if flags.is_empty() {
-        "reference".to_string()
+        "defaults".to_string()
     } else {
         flags.join("_").replace(['-', ' '], "")
     };
+    let reference_flags: Vec<String> = REFERENCE.iter().map(|s| s.to_string()).collect();
     println!(
         "| model | seed | reference s | candidate s | ratio | reference test m | candidate test m |"
     );
@@ -79,7 +84,7 @@ fn time_to_accuracy() {
         for seed in 0..seeds {
             let reference = out.join(format!("reference-{model}-{seed}"));
             let candidate = out.join(format!("{label}-{model}-{seed}"));
-            let ref_test = train(&reference, model, seed, &[]);
+            let ref_test = train(&reference, model, seed, &reference_flags);
             let cand_test = train(&candidate, model, seed, &flags);
             let ref_curve = curve(&reference);
             let best = ref_curve.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);

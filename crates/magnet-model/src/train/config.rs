@@ -70,10 +70,14 @@ impl std::str::FromStr for ValRotation {
 // The defaults, in one place: [`TrainConfig::new`], the serde defaults and magcli (its flags'
 // help text and its resolved jobs) all read these.
 impl TrainConfig {
-    /// Maximum number of epochs: early stopping ends most runs sooner.
-    pub const DEFAULT_EPOCHS: usize = 60;
-    /// Windows per batch.
-    pub const DEFAULT_BATCH_SIZE: usize = 64;
+    /// Maximum number of epochs. With averaged weights ([`Self::DEFAULT_EMA`]) the
+    /// validation error falls smoothly and a run seldom stops early: 30 epochs of batch 16
+    /// reach the validation error that 60 epochs of batch 64 without averaging reached
+    /// (docs/results.md, section 4b).
+    pub const DEFAULT_EPOCHS: usize = 30;
+    /// Windows per batch: 16 (four times the optimizer steps per epoch of 64, at about 11 %
+    /// more time per window on 2 threads).
+    pub const DEFAULT_BATCH_SIZE: usize = 16;
     /// Base learning rate (Adam).
     pub const DEFAULT_LR: f64 = 1e-3;
     /// Early-stopping patience: epochs without a new best validation error.
@@ -97,8 +101,9 @@ impl TrainConfig {
     /// Training windows per epoch: the fixed `window.stride` grid (None), or drawn anew
     /// every epoch at this stride from random offsets ([`TrainConfig::epoch_stride`]).
     pub const DEFAULT_EPOCH_STRIDE: Option<usize> = None;
-    /// Averaged weights ([`TrainConfig::ema`]): none, the raw weights are validated.
-    pub const DEFAULT_EMA: Option<f64> = None;
+    /// Averaged weights ([`TrainConfig::ema`]): an average over about the last 1,000 steps.
+    /// (A config file without `ema` means none: files written before it existed had none.)
+    pub const DEFAULT_EMA: Option<f64> = Some(0.999);
     /// Validation under the training rotation.
     pub const DEFAULT_VAL_ROTATION: ValRotation = ValRotation::Train;
 }
@@ -142,7 +147,8 @@ fn default_rotation() -> RotationSpec {
 /// .unwrap();
 /// assert_eq!(cfg.schedule, Schedule::Step { every: 10, gamma: 0.5 });
 /// let valid = cfg.check().unwrap(); // derefs to the TrainConfig
-/// assert_eq!(valid.batch_size, 64);
+/// assert_eq!(valid.batch_size, 16);
+/// assert_eq!(valid.ema, None); // absent: the raw weights (TrainConfig::new averages them)
 /// let bad: TrainConfig = serde_json::from_str(r#"{"arch": "s", "lr": 0}"#).unwrap();
 /// assert!(bad.check().unwrap_err().to_string().contains("`lr`"));
 /// ```
@@ -240,13 +246,15 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// The defaults for `arch`: the paper's protocol as `magcli train` runs it (4 s windows
     /// at a 0.4 s stride, at most [`Self::DEFAULT_EPOCHS`] epochs with early stopping after
-    /// [`Self::DEFAULT_MIN_EPOCHS`], reduce-on-plateau, no rotation, no augmentation). A run
+    /// [`Self::DEFAULT_MIN_EPOCHS`], reduce-on-plateau, batches of 16, averaged weights, no
+    /// rotation, no augmentation). A run
     /// of fewer epochs than the minimum sets `min_epochs` too ([`TrainConfig::check`] says so).
     ///
     /// ```
     /// use magnet_model::{Arch, train::TrainConfig};
     /// let cfg = TrainConfig::new(Arch::S);
-    /// assert_eq!((cfg.epochs, cfg.window.len, cfg.window.stride), (60, 200, 20));
+    /// assert_eq!((cfg.epochs, cfg.window.len, cfg.window.stride), (30, 200, 20));
+    /// assert_eq!((cfg.batch_size, cfg.ema), (16, Some(0.999)));
     /// assert_eq!(cfg.schedule.to_string(), "plateau:0.5:4:0.00001");
     /// let short = TrainConfig { epochs: 2, min_epochs: 0, ..TrainConfig::new(Arch::S) };
     /// assert!(short.check().is_ok());

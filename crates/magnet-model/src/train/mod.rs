@@ -380,6 +380,7 @@ mod tests {
         );
         let mut cfg = tiny();
         cfg.patience = 0;
+        cfg.ema = None;
         run(&cfg, c.path(), &AtomicBool::new(false));
         cfg.ema = Some(0.9);
         run(&cfg, a.path(), &AtomicBool::new(false));
