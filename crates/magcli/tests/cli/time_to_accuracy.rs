@@ -12,8 +12,8 @@
 //!
 //! `TTA_FLAGS` (default none: the defaults themselves), `TTA_MODELS` (default `s`; `s,xl`),
 //! `TTA_SEEDS` (default 3), `TTA_OUT` (default `runs/tta`; finished runs there are reused, so
-//! the reference trains once). The seconds are the sum of the epochs' training seconds of
-//! `metrics.jsonl` (validation excluded), on every core of the machine.
+//! the reference trains once). The seconds are the sum of the epochs' `seconds` in
+//! `metrics.jsonl` (each epoch's training and validation), on every core of the machine.
 use std::path::{Path, PathBuf};
 
 use crate::common::ok;
