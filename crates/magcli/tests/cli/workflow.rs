@@ -622,6 +622,50 @@ fn a_warm_started_sweep_trains_the_unrotated_network_first_and_begins_from_it() 
     assert!(cold[0].starts_with("raw-s-random_10") && cold[0] != *rotated);
 }
 
+/// The rows of `csv` whose scenario is `scenario`, without that first column, sorted.
+fn rows_of(csv: &str, scenario: &str) -> Vec<String> {
+    let mut v: Vec<String> = csv
+        .lines()
+        .filter_map(|l| l.strip_prefix(&format!("{scenario},")).map(String::from))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_second_scenario_reuses_the_unrotated_networks_rows_without_their_weights() {
+    let out = shared_dir().join("sweep-reuse");
+    let first = small_sweep(&out, "test", "2");
+    // The weights are a cache: without them, `test+train` still needs no unrotated network.
+    std::fs::remove_dir_all(out.join("models")).unwrap();
+    let both = small_sweep(&out, "test,test+train", "2");
+    let trained: Vec<String> = std::fs::read_dir(out.join("models"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        trained.len(),
+        1,
+        "only raw under the 10° rotation: {trained:?}"
+    );
+    assert!(trained[0].starts_with("raw-s-random_10"), "{trained:?}");
+    assert_eq!(rows_of(&both, "test"), rows_of(&first, "test"));
+    // The reused rows are those a sweep computes from nothing.
+    let fresh = small_sweep(&shared_dir().join("sweep-reuse-fresh"), "test+train", "2");
+    let reused = rows_of(&both, "test+train");
+    assert_eq!(reused, rows_of(&fresh, "test+train"));
+    // inv at both σ and raw at 0 (3 x 3 rows) are the `test` rows relabelled.
+    let unrotated = |rows: Vec<String>| -> Vec<String> {
+        rows.into_iter()
+            .filter(|r| r.starts_with("inv,") || r.split(',').nth(2) == Some("0"))
+            .collect()
+    };
+    let same = unrotated(rows_of(&first, "test"));
+    assert_eq!(same.len(), 9, "{same:?}");
+    assert_eq!(unrotated(reused.clone()), same);
+    assert_eq!(reused.len(), 12, "{reused:?}");
+}
+
 #[test]
 fn small_sweep_writes_csv_thresholds_and_plots() {
     let out = shared_dir().join("sweep");

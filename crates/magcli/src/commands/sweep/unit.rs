@@ -3,7 +3,10 @@
 //! cache; a killed training resumes from its checkpoint), then evaluates the measurements that
 //! need it and, for an unrotated network of the `axes` scenario, experiment 1. Its result goes
 //! atomically to `DIR/units/<name>.json`, measurement by measurement, so a unit is idempotent:
-//! run again, it does only what its result lacks. Both launchers run [`run_unit`]; the rows
+//! run again, it does only what its result lacks. A measurement the unit already made under
+//! another scenario with the same test rotation (an unrotated network's `test` and
+//! `test+train` rows) is copied, relabelled, without the network: a second scenario over a
+//! finished sweep trains only the networks it adds. Both launchers run [`run_unit`]; the rows
 //! are then merged in the plan's order ([`merge`]), so they do not depend on the launcher.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -14,10 +17,11 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow};
 use magcore::features::FeatureSet;
 use magcore::rotation::RotationSpec;
-use magcore::sweep::Row;
+use magcore::sweep::{BASELINES, Row, Scenario};
 use magnet_model::{Arch, Localizer};
 use serde::{Deserialize, Serialize};
 
+use super::grid::test_rotation;
 use super::{Measured, Measurement, Network, Sweep, finished, in_pools};
 use crate::exit::usage;
 use crate::job::TrainJob;
@@ -103,9 +107,62 @@ impl UnitResult {
 
     /// Whether the rows `t` asks for are measured.
     fn has(&self, t: &Measurement) -> bool {
-        self.measured
-            .get(&t.key())
-            .is_some_and(|m| (m.model_row || !t.model_row) && (m.baseline_rows || !t.baseline_rows))
+        self.measured.get(&t.key()).is_some_and(|m| m.covers(t))
+    }
+
+    /// The rows `t` asks for, taken from a measurement of the same unit (so of the same
+    /// network) under another scenario with the same test rotation, relabelled to `t`'s
+    /// scenario: the evaluation is the same (`Sweep::measure` draws the test rotation from
+    /// the seed alone, and fits k-NN under the network's own training rotation), as for the
+    /// `test` and `test+train` rows of an unrotated network (`inv` at every σ, `raw` at σ =
+    /// 0). `None` when the unit holds no such measurement. `unit` names the unit in errors.
+    fn reused(&self, t: &Measurement, unit: &str) -> Result<Option<MeasuredRows>> {
+        let same = |key: &str| -> bool {
+            let f: Vec<&str> = key.split(',').collect();
+            let [scenario, features, sigma, seed] = f[..] else {
+                return false;
+            };
+            let (Ok(scenario), Ok(sigma)) = (scenario.parse::<Scenario>(), sigma.parse::<f64>())
+            else {
+                return false;
+            };
+            scenario != t.scenario
+                && features == t.features.name()
+                && sigma == t.sigma
+                && seed == t.network.seed.to_string()
+                && test_rotation(scenario, sigma) == t.test_rotation
+        };
+        let Some(m) = self
+            .measured
+            .iter()
+            .find_map(|(k, m)| (same(k) && m.covers(t)).then_some(m))
+        else {
+            return Ok(None);
+        };
+        let mut rows = Vec::new();
+        for line in &m.rows {
+            let mut r = Row::parse(line).map_err(|e| {
+                anyhow!("unit {unit}: bad row {line:?} in its result (expected {e})")
+            })?;
+            let baseline = BASELINES.contains(&r.model.as_str());
+            if (baseline && t.baseline_rows) || (!baseline && t.model_row) {
+                r.scenario = t.scenario;
+                rows.push(r.to_exact_csv());
+            }
+        }
+        Ok(Some(MeasuredRows {
+            model_row: t.model_row,
+            baseline_rows: t.baseline_rows,
+            rows,
+            invariance_max_diff: m.invariance_max_diff,
+        }))
+    }
+}
+
+impl MeasuredRows {
+    /// Whether these rows hold every row `t` asks for.
+    fn covers(&self, t: &Measurement) -> bool {
+        (self.model_row || !t.model_row) && (self.baseline_rows || !t.baseline_rows)
     }
 }
 
@@ -233,6 +290,24 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit, stop: &AtomicBool) -> Result<Ran
     if todo.is_empty() && !axes && !u.training_only() {
         return Ok(Ran::AlreadyDone);
     }
+    // What the unit already evaluated under another scenario needs no network (its weights
+    // may be gone: a sweep's models are a cache, its units the record).
+    let mut need = Vec::new();
+    for t in &todo {
+        match res.reused(t, &u.name)? {
+            Some(m) => {
+                res.measured.insert(t.key(), m);
+            }
+            None => need.push(*t),
+        }
+    }
+    if need.is_empty() && !axes && !u.training_only() {
+        crate::rundir::write_json(&path, &res)?;
+        return Ok(Ran::Measured {
+            trained: false,
+            measurements: todo.len(),
+        });
+    }
     let Some(trained) = sweep.train(&u.network, stop)? else {
         return Ok(Ran::Paused);
     };
@@ -243,7 +318,7 @@ pub(super) fn run_unit(sweep: &Sweep, u: &Unit, stop: &AtomicBool) -> Result<Ran
         });
     }
     let loc = Localizer::load(&sweep.model_job(&u.network)?.1)?;
-    for t in &todo {
+    for t in &need {
         let Measured {
             rows,
             invariance_max_diff,
