@@ -141,9 +141,7 @@ impl UnitResult {
         };
         let mut rows = Vec::new();
         for line in &m.rows {
-            let mut r = Row::parse(line).map_err(|e| {
-                anyhow!("unit {unit}: bad row {line:?} in its result (expected {e})")
-            })?;
+            let mut r = parse_row(unit, line)?;
             let baseline = BASELINES.contains(&r.model.as_str());
             if (baseline && t.baseline_rows) || (!baseline && t.model_row) {
                 r.scenario = t.scenario;
@@ -157,6 +155,12 @@ impl UnitResult {
             invariance_max_diff: m.invariance_max_diff,
         }))
     }
+}
+
+/// A row of unit `unit`'s result, or an error naming the unit, the line and what was expected.
+fn parse_row(unit: &str, line: &str) -> Result<Row> {
+    Row::parse(line)
+        .map_err(|e| anyhow!("unit {unit}: bad row {line:?} in its result (expected {e})"))
 }
 
 impl MeasuredRows {
@@ -483,12 +487,7 @@ pub(super) fn merge(
             merged.invariance_max_diff = merged.invariance_max_diff.max(d);
         }
         for line in &m.rows {
-            let r = Row::parse(line).map_err(|e| {
-                anyhow!(
-                    "unit {}: bad row {line:?} in its result (expected {e})",
-                    u.name
-                )
-            })?;
+            let r = parse_row(&u.name, line)?;
             // The unit's exact numbers win over the printed (rounded) ones of an earlier
             // sweep.csv, so a resumed sweep computes its thresholds from the same numbers as
             // one that ran through.
