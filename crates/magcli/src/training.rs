@@ -58,6 +58,11 @@ pub fn train_on(
         &interrupt_flag(),
     )? {
         Trained::Done(m) => Ok(m),
+        Trained::Unstarted => Err(usage(format!(
+            "interrupted before the first epoch of {} ended: no network to score yet; continue with: magcli train --resume {}",
+            dir.display(),
+            dir.display()
+        ))),
         // Only a flag other than the process's Ctrl-C flag pauses; this one is that flag.
         Trained::Paused => anyhow::bail!("training paused without a pause flag"),
     }
@@ -79,6 +84,9 @@ fn epochs_seconds(path: &Path) -> Option<f64> {
 pub enum Trained {
     /// Trained (or stopped by Ctrl-C) and scored: the metrics of `metrics.json`.
     Done(serde_json::Value),
+    /// Stopped by Ctrl-C before its first epoch ended: no network exists to score (its
+    /// checkpoint resumes the run).
+    Unstarted,
     /// Stopped by its own flag (not Ctrl-C) at a checkpoint, not scored: a sweep hands the
     /// run to more threads, and it resumes where it stopped, to the same figures.
     Paused,
@@ -108,6 +116,9 @@ pub fn train_until(
         .unwrap_or_else(|| started.elapsed().as_secs_f64());
     if outcome.interrupted && !interrupt_flag().load(Ordering::SeqCst) {
         return Ok(Trained::Paused);
+    }
+    if outcome.interrupted && outcome.best_epoch == 0 {
+        return Ok(Trained::Unstarted);
     }
     if outcome.interrupted {
         eprintln!(

@@ -850,6 +850,60 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
 }
 
 #[test]
+fn ctrl_c_before_the_first_epoch_ends_says_how_to_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    // One long epoch (the stop flag is read after every batch), so the signal lands inside it.
+    let cfg = write_file(
+        dir.path(),
+        "long.toml",
+        "epochs = 1\nbatch_size = 8\nmax_train_windows = 20000\nstride = 1\ntest_stride = 200\npatience = 0\n\
+         [[layers]]\nfilters = 16\nkernel = 5\ndilation = 1\n[[layers]]\nfilters = 16\nkernel = 5\ndilation = 4\n",
+    );
+    let run = dir.path().join("run");
+    let bin = assert_cmd::cargo::cargo_bin("magcli");
+    let child = std::process::Command::new(&bin)
+        .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
+        .args("train --building sim-csl --features inv --quiet --config".split(' '))
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&run)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // train.json is written when the network starts training, after the Ctrl-C handler.
+    let t0 = std::time::Instant::now();
+    while !run.join("train.json").exists() {
+        assert!(
+            t0.elapsed().as_secs() < 240,
+            "training did not start in 240 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !run.join("metrics.jsonl").exists(),
+        "the first epoch ended before the signal; make the config slower ({stderr})"
+    );
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("interrupted before the first epoch")
+            && stderr.contains("magcli train --resume")
+            && !stderr.contains("meta.json"),
+        "{stderr}"
+    );
+    // The advice works: the run resumes and finishes.
+    let m = ok_json(magcli().args(["train", "--json", "--resume"]).arg(&run));
+    assert_eq!(m["epochs"], 1, "{m}");
+}
+
+#[test]
 fn pf_with_a_model_weights_particles_by_its_windows() {
     let run = tiny_run();
     let dir = shared_dir().join("pf-model");

@@ -258,11 +258,13 @@ impl Sweep<'_> {
         tracing::info!(dir = %dir.display(), resume = job.train.resume, "training");
         let prepared = self.prepared(n.features);
         let split = self.split(n.seed)?;
-        let m = match train_until(&job, &self.loaded, prepared, &split, &dir, true, stop)? {
-            Trained::Done(m) => m,
+        let interrupted = match train_until(&job, &self.loaded, prepared, &split, &dir, true, stop)?
+        {
+            Trained::Done(m) => m["interrupted"].as_bool() == Some(true),
+            Trained::Unstarted => true,
             Trained::Paused => return Ok(None),
         };
-        if m["interrupted"].as_bool() == Some(true) {
+        if interrupted {
             return Err(usage(format!(
                 "interrupted while training {}; run the same sweep again to resume",
                 dir.display()
