@@ -749,6 +749,25 @@ fn bench_prints_peer_bench_keys() {
     assert_eq!(v["threads"], 1);
 }
 
+/// `magcli train --building sim-csl --features inv --quiet --config CFG --out RUN` in the
+/// background (to be signalled), its stdout dropped and its stderr to `stderr`.
+fn spawn_training(
+    cfg: &std::path::Path,
+    run: &std::path::Path,
+    stderr: std::process::Stdio,
+) -> std::process::Child {
+    std::process::Command::new(assert_cmd::cargo::cargo_bin("magcli"))
+        .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
+        .args("train --building sim-csl --features inv --quiet --config".split(' '))
+        .arg(cfg)
+        .arg("--out")
+        .arg(run)
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .expect("spawn magcli train")
+}
+
 #[test]
 fn sigkilled_training_resumes_from_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
@@ -759,16 +778,7 @@ fn sigkilled_training_resumes_from_its_checkpoint() {
          [[layers]]\nfilters = 16\nkernel = 5\ndilation = 1\n[[layers]]\nfilters = 16\nkernel = 5\ndilation = 4\n",
     );
     let run = dir.path().join("run");
-    let bin = assert_cmd::cargo::cargo_bin("magcli");
-    let mut child = std::process::Command::new(&bin)
-        .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
-        .args("train --building sim-csl --features inv --quiet --config".split(' '))
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&run)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_training(&cfg, &run, std::process::Stdio::inherit());
     // Wait for the first epoch's checkpoint, then kill the process mid-way through epoch 2.
     let state = run.join("checkpoint").join("state.json");
     let t0 = std::time::Instant::now();
@@ -860,17 +870,7 @@ fn ctrl_c_before_the_first_epoch_ends_says_how_to_resume() {
          [[layers]]\nfilters = 16\nkernel = 5\ndilation = 1\n[[layers]]\nfilters = 16\nkernel = 5\ndilation = 4\n",
     );
     let run = dir.path().join("run");
-    let bin = assert_cmd::cargo::cargo_bin("magcli");
-    let child = std::process::Command::new(&bin)
-        .env("MAGLOC_DATA_DIR", shared_dir().join("cache"))
-        .args("train --building sim-csl --features inv --quiet --config".split(' '))
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&run)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_training(&cfg, &run, std::process::Stdio::piped());
     // train.json is written when the network starts training, after the Ctrl-C handler.
     let t0 = std::time::Instant::now();
     while !run.join("train.json").exists() {
