@@ -1,9 +1,12 @@
 //! The one matrix primitive of the dilated convolution, `dst += a · b` on strided f32
 //! slices, in two interchangeable implementations:
 //!
-//! - [`GemmKernel::Simd`] (default): the `gemm` crate (the same version burn-flex links),
-//!   which picks its micro-kernel at run time from the CPU: AVX-512 (compiled in by the
-//!   `x86-v4` feature, which magnet-model turns on), AVX2 + FMA, or scalar.
+//! - [`GemmKernel::Simd`] (default): where the CPU has AVX2 and FMA (detected at run time),
+//!   our own register-tiled kernel ([`super::tile`]) for every product whose destination and
+//!   right operand have contiguous rows (all of the dilated convolution's); else the `gemm`
+//!   crate (the same version burn-flex links), which picks its micro-kernel at run time from
+//!   the CPU: AVX-512 (compiled in by the `x86-v4` feature, which magnet-model turns on), AVX2
+//!   + FMA, or scalar.
 //! - [`GemmKernel::Portable`]: plain Rust loops, no SIMD selection at all. Forced with
 //!   [`set_gemm_kernel`] or the environment variable `MAGLOC_PORTABLE_GEMM=1` (read once),
 //!   and tested against the SIMD path.
@@ -11,7 +14,8 @@
 //! Also here: [`fma_peak_gflops`], this CPU's measured FP32 FMA throughput, the limit the
 //! benchmark's GFLOP/s are compared with.
 //!
-//! This is the only module of the crate with `unsafe`: the call into `gemm` (whose API
+//! With [`super::tile`], this is the only module of the crate with `unsafe`: the call into
+//! `gemm` (whose API
 //! takes raw pointers; every bound is checked on the slices before the call) and the calls
 //! of the FMA loops and of the portable kernel's AVX2 build, compiled for a CPU feature (made
 //! only after detecting the feature).
@@ -160,8 +164,17 @@ pub(crate) fn gemm_acc(kernel: GemmKernel, size: Mnk, dst: MatMut<'_>, a: Mat<'_
     }
 }
 
+fn simd(size: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+    if super::tile::applies(&dst, &b) {
+        super::tile::gemm_acc(size, dst, a, b);
+    } else {
+        gemm_crate(size, dst, a, b);
+    }
+}
+
+/// The `gemm` crate's product (its micro-kernel chosen at run time from the CPU).
 #[allow(unsafe_code)]
-fn simd(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+fn gemm_crate(Mnk { m, n, k }: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
     // SAFETY: `gemm_acc` checked that every element the three strided matrices address lies
     // inside its slice (extent ≤ len, strides and sizes non-negative and m, n, k ≥ 1), so all
     // reads and writes are in bounds; `dst` is a unique `&mut` borrow and `a`, `b` shared
@@ -458,6 +471,23 @@ mod tests {
         check_both((1, 9), (13, 1), "strided");
         // The dot-product path (a and b contiguous along k): a row-major, b column-major.
         check_both((5, 1), (1, 5), "dot");
+    }
+
+    /// The two implementations behind `GemmKernel::Simd` (our tile kernel on AVX2 + FMA,
+    /// the `gemm` crate elsewhere: the path a CPU without AVX2 takes) agree on a product of
+    /// the convolution's kind, ragged in every dimension.
+    #[test]
+    fn tile_kernel_and_gemm_crate_agree() {
+        let (m, n, k) = (37, 203, 70);
+        let (a, b, init) = (uniform(m * k, 7), uniform(k * 210, 8), uniform(m * 211, 9));
+        let (am, bm) = (Mat::new(&a, k, 1), Mat::new(&b, 210, 1));
+        let mut d1 = init.clone();
+        gemm_crate(Mnk::new(m, n, k), MatMut::new(&mut d1, 211, 1), am, bm);
+        let mut d2 = init.clone();
+        simd(Mnk::new(m, n, k), MatMut::new(&mut d2, 211, 1), am, bm);
+        for (i, (u, v)) in d1.iter().zip(&d2).enumerate() {
+            assert!((u - v).abs() < 1e-4, "element {i}: {u} vs {v}");
+        }
     }
 
     #[test]

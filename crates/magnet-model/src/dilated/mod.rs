@@ -27,6 +27,8 @@
 pub mod gemm;
 pub mod op;
 pub mod plan;
+mod scratch;
+pub mod tile;
 
 use rayon::prelude::*;
 
@@ -173,6 +175,19 @@ pub(crate) fn tap_major(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
     wt
 }
 
+/// The weight of the useful taps, tap-major and transposed: `[tap][cin][cout]`.
+fn tap_major_transposed(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
+    let size = dims.cout * dims.cin;
+    let mut wtt = vec![0.0f32; taps.len() * size];
+    for (i, row) in w.chunks_exact(dims.kernel).take(size).enumerate() {
+        let (o, c) = (i / dims.cin, i % dims.cin);
+        for (t, tap) in taps.iter().enumerate() {
+            wtt[t * size + c * dims.cout + o] = row[tap.index];
+        }
+    }
+    wtt
+}
+
 /// [`forward`] with the taps and the tap-major weight ([`tap_major`]) precomputed
 /// (no allocation).
 #[allow(clippy::too_many_arguments)]
@@ -288,8 +303,10 @@ pub fn backward(
     let tap_size = dims.cout * dims.cin;
     let chunk = chunk_samples(dims.batch);
     let mut dx = need_x.then(|| vec![0.0f32; dims.x_len()]);
-    let wt = if need_x {
-        tap_major(&dims, &taps, w)
+    // Transposed per tap, [tap][cin][cout], so the input gradient's left operand W_tᵀ has
+    // contiguous rows.
+    let wtt = if need_x {
+        tap_major_transposed(&dims, &taps, w)
     } else {
         Vec::new()
     };
@@ -298,9 +315,10 @@ pub fn backward(
     let work = |c: usize, dx_chunk: Option<&mut [f32]>| -> (Vec<f32>, Vec<f32>) {
         let b0 = c * chunk;
         let b1 = (b0 + chunk).min(dims.batch);
-        let mut dwt = vec![0.0f32; taps.len() * tap_size];
+        let mut dwt = scratch::zeroed(taps.len() * tap_size);
         let mut db = vec![0.0f32; dims.cout];
-        let mut g = vec![0.0f32; ys];
+        let mut g = scratch::zeroed(ys);
+        let mut xt = scratch::zeroed(dims.width * xt_stride(dims.cin));
         let mut dx_chunk = dx_chunk;
         for b in b0..b1 {
             let xb = &x[b * xs..(b + 1) * xs];
@@ -318,9 +336,12 @@ pub fn backward(
             }
             let dxb = dx_chunk
                 .as_deref_mut()
-                .map(|dxc| (&wt[..], &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs]));
-            sample_grads(kernel, &dims, &taps, (&g, xb), &mut dwt, dxb);
+                .map(|dxc| (&wtt[..], &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs]));
+            transpose(xb, dims.cin, dims.width, xt_stride(dims.cin), &mut xt);
+            sample_grads(kernel, &dims, &taps, (&g, &xt), &mut dwt, dxb);
         }
+        scratch::give(g);
+        scratch::give(xt);
         (dwt, db)
     };
 
@@ -335,6 +356,9 @@ pub fn backward(
     };
 
     let (weight, bias) = sum_partials(&dims, &taps, &partials);
+    for (pw, _) in partials {
+        scratch::give(pw);
+    }
     ConvGrads {
         x: dx,
         weight,
@@ -342,14 +366,34 @@ pub fn backward(
     }
 }
 
+/// Row stride of a transposed input `[W][cin]` in [`sample_grads`]: `cin` plus 4, so that a
+/// power-of-two channel count does not put every row of a column block in the same few sets
+/// of the L1 cache.
+fn xt_stride(cin: usize) -> usize {
+    cin + 4
+}
+
+/// `xt[t · stride + c] = x[c][t]`: `x` `[rows][cols]` row-major into `xt`, `cols` rows of
+/// `stride ≥ rows` (the padding is never read).
+fn transpose(x: &[f32], rows: usize, cols: usize, stride: usize, xt: &mut [f32]) {
+    for (r, row) in x.chunks_exact(cols).take(rows).enumerate() {
+        for (t, &v) in row.iter().enumerate() {
+            xt[t * stride + r] = v;
+        }
+    }
+}
+
 /// One sample's gradients, tap by tap over each tap's exact range:
-/// `dW_t += g[:, out] · x[:, in]ᵀ` (tap-major `dwt`) and, when `dx` is given as (tap-major
-/// weight `[tap][cout][cin]`, this sample's input gradient), `dx[:, in] += W_tᵀ · g[:, out]`.
+/// `dW_t += g[:, out] · x[:, in]ᵀ` (tap-major `dwt`; `xt` is the sample's input transposed,
+/// `[W][cin]` with rows of [`xt_stride`], so the product's right operand has contiguous rows)
+/// and, when `dx` is given as (the transposed tap-major weight `[tap][cin][cout]`, this
+/// sample's input gradient),
+/// `dx[:, in] += W_tᵀ · g[:, out]`.
 fn sample_grads(
     kernel: GemmKernel,
     dims: &ConvDims,
     taps: &[Tap],
-    (g, xb): (&[f32], &[f32]),
+    (g, xt): (&[f32], &[f32]),
     dwt: &mut [f32],
     mut dx: Option<(&[f32], &mut [f32])>,
 ) {
@@ -357,15 +401,16 @@ fn sample_grads(
     for (t, tap) in taps.iter().enumerate() {
         let tap_range = t * tap_size..(t + 1) * tap_size;
         let g_out = Mat::new(&g[tap.out_start..], dims.width, 1);
-        if let Some((wt, dxb)) = dx.as_mut() {
+        if let Some((wtt, dxb)) = dx.as_mut() {
             let size = Mnk::new(dims.cin, tap.len, dims.cout);
             let dst = MatMut::new(&mut dxb[tap.in_start..], dims.width, 1);
-            let wt_t = Mat::new(&wt[tap_range.clone()], 1, dims.cin);
+            let wt_t = Mat::new(&wtt[tap_range.clone()], dims.cout, 1);
             gemm_acc(kernel, size, dst, wt_t, g_out);
         }
         let size = Mnk::new(dims.cout, dims.cin, tap.len);
         let dst = MatMut::new(&mut dwt[tap_range], dims.cin, 1);
-        let x_in = Mat::new(&xb[tap.in_start..], 1, dims.width);
+        let stride = xt_stride(dims.cin);
+        let x_in = Mat::new(&xt[tap.in_start * stride..], stride, 1);
         gemm_acc(kernel, size, dst, g_out, x_in);
     }
 }
@@ -377,13 +422,20 @@ fn sum_partials(
     taps: &[Tap],
     partials: &[(Vec<f32>, Vec<f32>)],
 ) -> (Vec<f32>, Vec<f32>) {
+    /// Elements of the weight gradient summed per parallel task.
+    const SPAN: usize = 1 << 14;
     let tap_size = dims.cout * dims.cin;
-    let mut dwt = vec![0.0f32; taps.len() * tap_size];
+    let mut dwt = scratch::zeroed(taps.len() * tap_size);
     let mut bias = vec![0.0f32; dims.cout];
-    for (pw, pb) in partials {
-        for (a, v) in dwt.iter_mut().zip(pw) {
-            *a += v;
+    // Every element adds the chunks' partials in chunk order, whichever thread sums its span.
+    dwt.par_chunks_mut(SPAN).enumerate().for_each(|(s, out)| {
+        for (pw, _) in partials {
+            for (a, v) in out.iter_mut().zip(&pw[s * SPAN..]) {
+                *a += v;
+            }
         }
+    });
+    for (_, pb) in partials {
         for (a, v) in bias.iter_mut().zip(pb) {
             *a += v;
         }
@@ -394,6 +446,7 @@ fn sum_partials(
             weight[i * dims.kernel + tap.index] = v;
         }
     }
+    scratch::give(dwt);
     (weight, bias)
 }
 

@@ -1,0 +1,476 @@
+//! Our own register-tiled AVX2 + FMA kernel for the convolution's products, used by
+//! [`super::gemm::GemmKernel::Simd`] where the CPU has AVX2 and FMA (detected at run time) and
+//! the destination's and the right operand's rows are contiguous, which is every product of
+//! the dilated convolution.
+//!
+//! Written by hand because the shapes are the convolution's, not a general GEMM's: `dst[m × n]
+//! += a[m × k] · b[k × n]` with `n` the time axis (about 200, rarely a multiple of the `gemm`
+//! crate's tile) or the channels, `k` only 2-256, and `a` read at any strides. The `gemm` crate
+//! packs both operands into panels on every call and runs edge kernels on every ragged tile
+//! (a fifth of a training step, results.md §4c); here nothing is packed: a tile of 4 rows ×
+//! 24 columns (12 accumulators, three 8-lane vectors per row) broadcasts `a[i][p]` straight
+//! from its strided storage and loads the rows of `b` where they lie, and the last columns of a
+//! row use masked loads and stores (never reading or writing past column `n − 1`).
+//!
+//! Every output adds its products in input order (`p = 0, 1, …`), one FMA each, starting from
+//! its value in `dst`, so the result depends only on the operands, never on the threads.
+
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use super::gemm::{Mat, MatMut, Mnk};
+
+/// Lanes of an AVX2 f32 vector.
+#[cfg(target_arch = "x86_64")]
+const LANES: usize = 8;
+/// Rows of a full tile.
+#[cfg(target_arch = "x86_64")]
+const ROWS: usize = 4;
+/// Vectors per row of a tile (columns = `VECS · LANES`). 4 × 3 accumulators, the three
+/// vectors of `b`'s row and one broadcast fill the 16 registers exactly, and need one
+/// broadcast per 3 FMAs: on this AMD EPYC (Zen 3) a loop of 12 FMAs with 3 loads and 4
+/// broadcasts runs at the FMA peak, the classic 6 × 16 tile's 2 loads and 6 broadcasts at
+/// 82 % of it (the broadcasts are the limit; results.md §4c). LLVM spills one accumulator of
+/// a 4 × 3 tile written with intrinsics, so the full tile is written in assembly
+/// ([`Tile::full`]); the edge tiles use intrinsics.
+#[cfg(target_arch = "x86_64")]
+const VECS: usize = 3;
+
+const UNSET: u8 = 0;
+const ON: u8 = 1;
+const OFF: u8 = 2;
+/// Whether [`applies`] may choose this kernel: [`set_tile_kernel`], else the environment.
+static ALLOWED: AtomicU8 = AtomicU8::new(UNSET);
+
+/// Lets `GemmKernel::Simd` use this kernel where the CPU has AVX2 and FMA (`true`, the
+/// default) or keeps it on the `gemm` crate (`false`), for the whole process; without a call,
+/// the environment variable `MAGLOC_TILE_KERNEL=0` (or `false`, read once) keeps it off, so a
+/// benchmark can compare the two.
+pub fn set_tile_kernel(allowed: bool) {
+    ALLOWED.store(if allowed { ON } else { OFF }, Ordering::Relaxed);
+}
+
+fn allowed() -> bool {
+    match ALLOWED.load(Ordering::Relaxed) {
+        ON => true,
+        OFF => false,
+        _ => {
+            let off = std::env::var("MAGLOC_TILE_KERNEL")
+                .is_ok_and(|v| v == "0" || v.eq_ignore_ascii_case("false"));
+            // A concurrent set_tile_kernel wins over the environment.
+            let _ = ALLOWED.compare_exchange(
+                UNSET,
+                if off { OFF } else { ON },
+                Ordering::Relaxed,
+                Ordering::Relaxed,
+            );
+            !off
+        }
+    }
+}
+
+/// Whether this kernel runs on this CPU: AVX2 and FMA, detected once and cached by std.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// Whether [`gemm_acc`] takes this product: allowed, available, and rows of `dst` and `b`
+/// contiguous (column stride 1).
+pub(crate) fn applies(dst: &MatMut<'_>, b: &Mat<'_>) -> bool {
+    dst.cs == 1 && b.cs == 1 && allowed() && available()
+}
+
+/// `dst[m × n] += a[m × k] · b[k × n]` with this kernel.
+///
+/// The caller (`gemm::gemm_acc`) has checked that every matrix lies inside its slice and
+/// [`applies`] that the CPU has AVX2 and FMA and that `dst.cs == b.cs == 1`.
+#[allow(unsafe_code)]
+pub(crate) fn gemm_acc(size: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
+    debug_assert!(dst.cs == 1 && b.cs == 1 && available());
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the CPU has AVX2 and FMA (`applies`); every element (i, j) of dst, (i, p) of a
+    // and (p, j) of b for i < m, j < n, p < k lies inside its slice (`gemm_acc`'s extent
+    // checks), and the kernel touches no other (the last vector of a row is masked to column
+    // n − 1); dst is a unique borrow, so it overlaps neither operand.
+    unsafe {
+        run(
+            size,
+            (dst.data.as_mut_ptr(), dst.rs),
+            (a.data.as_ptr(), a.rs, a.cs),
+            (b.data.as_ptr(), b.rs),
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (size, dst, a, b);
+}
+
+/// The mask of the first `lanes` lanes (1..=8) of a vector.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn mask_of(lanes: usize) -> __m256i {
+    let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes as i32), idx)
+}
+
+/// Floats of `a` in one group of rows ([`run`], a multiple of 12 rows so that tiles of 4 and
+/// of 6 rows both divide it): about 16 KiB, half the L1 data cache.
+#[cfg(target_arch = "x86_64")]
+const GROUP_FLOATS: usize = 4096;
+
+/// Tiles over `dst`: groups of rows whose part of `a` fits [`GROUP_FLOATS`] outside (so each
+/// element of `a` comes from beyond L2 at most once per call: MagNetXL's last layer has 768
+/// KiB of weights), blocks of up to 24 columns inside it (a block of `b`, k × 24, stays in L1
+/// while the group's row blocks use it), blocks of 4 rows innermost.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(unsafe_code)]
+unsafe fn run(
+    Mnk { m, n, k }: Mnk,
+    (c, ldc): (*mut f32, usize),
+    (a, ars, acs): (*const f32, usize, usize),
+    (b, ldb): (*const f32, usize),
+) {
+    let group = (GROUP_FLOATS / k.max(1) / 12).max(1) * 12;
+    for i0 in (0..m).step_by(group) {
+        let i1 = (i0 + group).min(m);
+        let mut j = 0;
+        while j < n {
+            let vecs = block_vectors((n - j).div_ceil(LANES));
+            let cols = (n - j).min(vecs * LANES);
+            let last = cols - (vecs - 1) * LANES;
+            let mask = mask_of(last);
+            let masked = last < LANES;
+            let mut i = i0;
+            while i < i1 {
+                let rows = block_rows(vecs, i1 - i);
+                // SAFETY (of every call below): rows i..i + rows ≤ m, columns j..j + cols ≤ n,
+                // inside the matrices as `gemm_acc` requires; the last vector is masked to
+                // `last` lanes when it is short.
+                let t = Tile {
+                    k,
+                    a: unsafe { a.add(i * ars) },
+                    ars,
+                    acs,
+                    b: unsafe { b.add(j) },
+                    ldb,
+                    c: unsafe { c.add(i * ldc + j) },
+                    ldc,
+                    mask,
+                };
+                unsafe {
+                    match rows {
+                        4 if vecs == VECS && !masked => t.full(),
+                        6 => t.rows::<6>(vecs, masked),
+                        5 => t.rows::<5>(vecs, masked),
+                        4 => t.rows::<4>(vecs, masked),
+                        3 => t.rows::<3>(vecs, masked),
+                        2 => t.rows::<2>(vecs, masked),
+                        _ => t.rows::<1>(vecs, masked),
+                    }
+                }
+                i += rows;
+            }
+            j += cols;
+        }
+    }
+}
+
+/// Vectors in the next column block when `left` vectors of the row remain: 3, except that 4
+/// go as 2 + 2 and 2 or 1 as they are. A block of one vector needs a broadcast per FMA, one of
+/// two a broadcast per two FMAs in a 6-row tile ([`block_rows`]), so 32 columns go as 16 + 16
+/// rather than 24 + 8.
+#[cfg(target_arch = "x86_64")]
+fn block_vectors(left: usize) -> usize {
+    match left {
+        4 => 2,
+        l => l.min(VECS),
+    }
+}
+
+/// Rows of the next tile of a block of `vecs` vectors when `left` rows remain: 4 for blocks
+/// of 3 vectors; 6 for narrower ones (12 accumulators at 2 vectors), except that 8 rows go as
+/// 4 + 4 and 7 as 4 + 3 (so no tile of 1 or 2 rows is left when a 4 would do).
+#[cfg(target_arch = "x86_64")]
+fn block_rows(vecs: usize, left: usize) -> usize {
+    match (vecs, left) {
+        (VECS, l) => l.min(ROWS),
+        (_, 7 | 8) => 4,
+        (_, l) => l.min(6),
+    }
+}
+
+/// One tile's operands: `R` rows of `a` from `a` (strides `ars`, `acs`), `b`'s block from
+/// `b` (row stride `ldb`), the destination block from `c` (row stride `ldc`), and the mask of
+/// the last vector of a row.
+#[cfg(target_arch = "x86_64")]
+struct Tile {
+    k: usize,
+    a: *const f32,
+    ars: usize,
+    acs: usize,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    mask: __m256i,
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+impl Tile {
+    /// A tile of `R` rows and `vecs` vectors per row.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn rows<const R: usize>(&self, vecs: usize, masked: bool) {
+        unsafe {
+            match (vecs, masked) {
+                (3, false) => self.run::<R, 3, false>(),
+                (3, true) => self.run::<R, 3, true>(),
+                (2, false) => self.run::<R, 2, false>(),
+                (2, true) => self.run::<R, 2, true>(),
+                (_, false) => self.run::<R, 1, false>(),
+                (_, true) => self.run::<R, 1, true>(),
+            }
+        }
+    }
+
+    /// The full tile, 4 rows × 24 columns, in assembly (see [`VECS`]): the same operations
+    /// in the same order as `run::<4, 3, false>` (the tile of `c` loaded, one FMA per vector
+    /// and `p`, `p` in order, the tile stored), with the accumulators pinned to ymm0-11, the
+    /// row of `b` to ymm12-14 and the broadcast to ymm15.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn full(&self) {
+        const F: usize = std::mem::size_of::<f32>();
+        let a = self.a;
+        let (a1, a2, a3) = (
+            a.wrapping_add(self.ars),
+            a.wrapping_add(2 * self.ars),
+            a.wrapping_add(3 * self.ars),
+        );
+        let c3 = self.c.wrapping_add(3 * self.ldc);
+        unsafe {
+            std::arch::asm!(
+                "vmovups ymm0, [{c}]",
+                "vmovups ymm1, [{c} + 32]",
+                "vmovups ymm2, [{c} + 64]",
+                "vmovups ymm3, [{c} + {ldc}]",
+                "vmovups ymm4, [{c} + {ldc} + 32]",
+                "vmovups ymm5, [{c} + {ldc} + 64]",
+                "vmovups ymm6, [{c} + {ldc} * 2]",
+                "vmovups ymm7, [{c} + {ldc} * 2 + 32]",
+                "vmovups ymm8, [{c} + {ldc} * 2 + 64]",
+                "vmovups ymm9, [{c3}]",
+                "vmovups ymm10, [{c3} + 32]",
+                "vmovups ymm11, [{c3} + 64]",
+                "test {k}, {k}",
+                "jz 3f",
+                "2:",
+                "vmovups ymm12, [{b}]",
+                "vmovups ymm13, [{b} + 32]",
+                "vmovups ymm14, [{b} + 64]",
+                "vbroadcastss ymm15, [{a0} + {off}]",
+                "vfmadd231ps ymm0, ymm15, ymm12",
+                "vfmadd231ps ymm1, ymm15, ymm13",
+                "vfmadd231ps ymm2, ymm15, ymm14",
+                "vbroadcastss ymm15, [{a1} + {off}]",
+                "vfmadd231ps ymm3, ymm15, ymm12",
+                "vfmadd231ps ymm4, ymm15, ymm13",
+                "vfmadd231ps ymm5, ymm15, ymm14",
+                "vbroadcastss ymm15, [{a2} + {off}]",
+                "vfmadd231ps ymm6, ymm15, ymm12",
+                "vfmadd231ps ymm7, ymm15, ymm13",
+                "vfmadd231ps ymm8, ymm15, ymm14",
+                "vbroadcastss ymm15, [{a3} + {off}]",
+                "vfmadd231ps ymm9, ymm15, ymm12",
+                "vfmadd231ps ymm10, ymm15, ymm13",
+                "vfmadd231ps ymm11, ymm15, ymm14",
+                "add {off}, {acs}",
+                "add {b}, {ldb}",
+                "dec {k}",
+                "jnz 2b",
+                "3:",
+                "vmovups [{c}], ymm0",
+                "vmovups [{c} + 32], ymm1",
+                "vmovups [{c} + 64], ymm2",
+                "vmovups [{c} + {ldc}], ymm3",
+                "vmovups [{c} + {ldc} + 32], ymm4",
+                "vmovups [{c} + {ldc} + 64], ymm5",
+                "vmovups [{c} + {ldc} * 2], ymm6",
+                "vmovups [{c} + {ldc} * 2 + 32], ymm7",
+                "vmovups [{c} + {ldc} * 2 + 64], ymm8",
+                "vmovups [{c3}], ymm9",
+                "vmovups [{c3} + 32], ymm10",
+                "vmovups [{c3} + 64], ymm11",
+                c = in(reg) self.c,
+                c3 = in(reg) c3,
+                ldc = in(reg) self.ldc * F,
+                a0 = in(reg) a,
+                a1 = in(reg) a1,
+                a2 = in(reg) a2,
+                a3 = in(reg) a3,
+                acs = in(reg) self.acs * F,
+                ldb = in(reg) self.ldb * F,
+                k = inout(reg) self.k => _,
+                off = inout(reg) 0usize => _,
+                b = inout(reg) self.b => _,
+                out("ymm0") _, out("ymm1") _, out("ymm2") _, out("ymm3") _,
+                out("ymm4") _, out("ymm5") _, out("ymm6") _, out("ymm7") _,
+                out("ymm8") _, out("ymm9") _, out("ymm10") _, out("ymm11") _,
+                out("ymm12") _, out("ymm13") _, out("ymm14") _, out("ymm15") _,
+                options(nostack),
+            );
+        }
+    }
+
+    /// Loads vector `v` of a row at `p` (masked when it is the row's short last one).
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn load<const V: usize, const MASKED: bool>(&self, p: *const f32, v: usize) -> __m256 {
+        unsafe {
+            if MASKED && v == V - 1 {
+                _mm256_maskload_ps(p.add(v * LANES), self.mask)
+            } else {
+                _mm256_loadu_ps(p.add(v * LANES))
+            }
+        }
+    }
+
+    /// `c[R × cols] += a[R × k] · b[k × cols]`, the accumulators in registers: the tile of
+    /// `c` is loaded, every `p` adds `a[r][p] · b[p][..]` with one FMA per vector, and the
+    /// tile is stored back.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn run<const R: usize, const V: usize, const MASKED: bool>(&self) {
+        unsafe {
+            let mut acc = [[_mm256_setzero_ps(); V]; R];
+            for (r, row) in acc.iter_mut().enumerate() {
+                let cr = self.c.add(r * self.ldc);
+                for (v, x) in row.iter_mut().enumerate() {
+                    *x = self.load::<V, MASKED>(cr, v);
+                }
+            }
+            // One pointer per row of `a` and one offset for all: the row addresses do not
+            // depend on each other (stepping one pointer from row to row puts R dependent
+            // additions on every iteration, a longer chain than its FMAs).
+            let rows: [*const f32; R] = std::array::from_fn(|r| self.a.wrapping_add(r * self.ars));
+            let mut off = 0;
+            let mut bp = self.b;
+            for _ in 0..self.k {
+                let mut bv = [_mm256_setzero_ps(); V];
+                for (v, x) in bv.iter_mut().enumerate() {
+                    *x = self.load::<V, MASKED>(bp, v);
+                }
+                for (row, &ar) in acc.iter_mut().zip(&rows) {
+                    let ar = _mm256_broadcast_ss(&*ar.add(off));
+                    for (x, &bx) in row.iter_mut().zip(&bv) {
+                        *x = _mm256_fmadd_ps(ar, bx, *x);
+                    }
+                }
+                off += self.acs;
+                bp = bp.wrapping_add(self.ldb);
+            }
+            for (r, row) in acc.iter().enumerate() {
+                let cr = self.c.add(r * self.ldc);
+                for (v, &x) in row.iter().enumerate() {
+                    if MASKED && v == V - 1 {
+                        _mm256_maskstore_ps(cr.add(v * LANES), self.mask, x);
+                    } else {
+                        _mm256_storeu_ps(cr.add(v * LANES), x);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::testutil::uniform;
+
+    /// `dst[m × n] += a · b` with the strides given, against the definition computed with
+    /// `f32::mul_add` in the kernel's order (dst, then p = 0, 1, …): equal bits, and every
+    /// element of `dst` outside the m × n block (the padding of each row) untouched.
+    fn check(m: usize, n: usize, k: usize, a_transposed: bool) {
+        let (ldc, ldb) = (n + 5, n + 3);
+        let (ars, acs) = if a_transposed { (1, m + 2) } else { (k + 1, 1) };
+        let a = uniform(m * ars + k * acs + 1, 1);
+        let b = uniform(k * ldb + 1, 2);
+        let init = uniform(m * ldc, 3);
+        let mut want = init.clone();
+        for i in 0..m {
+            for j in 0..n {
+                let mut v = init[i * ldc + j];
+                for p in 0..k {
+                    v = a[i * ars + p * acs].mul_add(b[p * ldb + j], v);
+                }
+                want[i * ldc + j] = v;
+            }
+        }
+        let mut got = init.clone();
+        gemm_acc(
+            Mnk::new(m, n, k),
+            MatMut::new(&mut got, ldc, 1),
+            Mat::new(&a, ars, acs),
+            Mat::new(&b, ldb, 1),
+        );
+        assert!(got == want, "m {m} n {n} k {k} a_transposed {a_transposed}");
+    }
+
+    #[test]
+    fn tiles_of_every_shape_equal_the_fused_definition_bit_for_bit() {
+        if !available() {
+            return;
+        }
+        // Rows: full tiles of 4 and 6, the 4 + 4 and 4 + 3 rules, narrow remainders. Columns:
+        // blocks of 3, 2 and 1 vectors, 4 vectors as 2 + 2, masked tails of 1-7 lanes.
+        for m in [1, 2, 3, 4, 5, 6, 7, 8, 13, 32] {
+            for n in [1, 5, 8, 13, 16, 24, 31, 32, 33, 47, 56, 200] {
+                for k in [1, 2, 7, 33] {
+                    check(m, n, k, false);
+                }
+            }
+        }
+        for (m, n, k) in [(32, 200, 64), (96, 168, 128), (36, 40, 256)] {
+            check(m, n, k, false);
+            check(m, n, k, true);
+        }
+    }
+
+    #[test]
+    fn row_groups_span_products_larger_than_a_group() {
+        if !available() {
+            return;
+        }
+        // m × k well past GROUP_FLOATS: several groups of rows, the last one partial.
+        check(100, 30, 200, false);
+        check(100, 30, 200, true);
+    }
+
+    #[test]
+    fn column_blocks_and_row_tiles_follow_the_rules() {
+        let blocks = |n: usize| {
+            let mut v = Vec::new();
+            let mut left = n;
+            while left > 0 {
+                let b = block_vectors(left);
+                v.push(b);
+                left -= b;
+            }
+            v
+        };
+        assert_eq!(blocks(4), vec![2, 2]);
+        assert_eq!(blocks(7), vec![3, 2, 2]);
+        assert_eq!(blocks(25), vec![3, 3, 3, 3, 3, 3, 3, 2, 2]);
+        assert_eq!(blocks(1), vec![1]);
+        assert_eq!(block_rows(3, 32), 4);
+        assert_eq!(block_rows(2, 32), 6);
+        assert_eq!(block_rows(2, 8), 4);
+        assert_eq!(block_rows(1, 7), 4);
+        assert_eq!(block_rows(2, 5), 5);
+    }
+}
