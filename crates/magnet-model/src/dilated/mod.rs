@@ -22,7 +22,8 @@
 //! order, so every result is bitwise the same on 1 or 2 threads.
 //!
 //! [`op`] registers this as a burn operation on the Flex backend with its own autodiff
-//! backward; [`plan`] runs a whole MagNet on one window without allocating per call.
+//! backward; [`plan`] runs a whole MagNet on one window without allocating per call; [`gemm`]
+//! is the one matrix primitive, on our own AVX2 kernel ([`tile`]) where the CPU has it.
 
 pub mod gemm;
 pub mod op;

@@ -80,6 +80,11 @@ pub fn available() -> bool {
     false
 }
 
+/// Whether `GemmKernel::Simd` uses this kernel in this process (allowed and available).
+pub fn active() -> bool {
+    allowed() && available()
+}
+
 /// Whether [`gemm_acc`] takes this product: allowed, available, and rows of `dst` and `b`
 /// contiguous (column stride 1).
 pub(crate) fn applies(dst: &MatMut<'_>, b: &Mat<'_>) -> bool {
