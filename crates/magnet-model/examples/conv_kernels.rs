@@ -16,6 +16,7 @@ use magnet_model::bench::MagNetArch;
 use magnet_model::dilated::gemm::GemmKernel;
 use magnet_model::dilated::tile::{available, set_tile_kernel};
 use magnet_model::dilated::{ConvDims, backward, forward};
+use magnet_model::magnet::layer_table;
 
 fn values(n: usize, seed: u64) -> Vec<f32> {
     (0..n)
@@ -66,13 +67,9 @@ fn main() -> Result<(), String> {
     );
     let mut cin = 2;
     let mut total = [[0.0f64; 2]; 2];
-    for (i, ((&f, &k), &d)) in arch
-        .filters
-        .iter()
-        .zip(&arch.kernels)
-        .zip(&arch.dilations)
-        .enumerate()
-    {
+    let layers = layer_table(&arch.filters, &arch.kernels, &arch.dilations);
+    for (i, layer) in layers.iter().enumerate() {
+        let (f, k, d) = (layer.filters, layer.kernel, layer.dilation);
         let dims = ConvDims::of_shapes([batch, cin, 200], [f, cin, k], d);
         let mut best = [[f64::MAX; 2]; 2];
         for rep in 0..18 {

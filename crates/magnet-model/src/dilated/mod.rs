@@ -176,15 +176,14 @@ pub(crate) fn tap_major(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
     wt
 }
 
-/// The weight of the useful taps, tap-major and transposed: `[tap][cin][cout]`.
+/// The weight of the useful taps, tap-major and transposed: `[tap][cin][cout]` (each tap's
+/// matrix of [`tap_major`] transposed).
 fn tap_major_transposed(dims: &ConvDims, taps: &[Tap], w: &[f32]) -> Vec<f32> {
     let size = dims.cout * dims.cin;
-    let mut wtt = vec![0.0f32; taps.len() * size];
-    for (i, row) in w.chunks_exact(dims.kernel).take(size).enumerate() {
-        let (o, c) = (i / dims.cin, i % dims.cin);
-        for (t, tap) in taps.iter().enumerate() {
-            wtt[t * size + c * dims.cout + o] = row[tap.index];
-        }
+    let wt = tap_major(dims, taps, w);
+    let mut wtt = vec![0.0f32; wt.len()];
+    for (src, dst) in wt.chunks_exact(size).zip(wtt.chunks_exact_mut(size)) {
+        transpose(src, dims.cout, dims.cin, dims.cout, dst);
     }
     wtt
 }

@@ -88,7 +88,7 @@ pub fn active() -> bool {
 /// Whether [`gemm_acc`] takes this product: allowed, available, and rows of `dst` and `b`
 /// contiguous (column stride 1).
 pub(crate) fn applies(dst: &MatMut<'_>, b: &Mat<'_>) -> bool {
-    dst.cs == 1 && b.cs == 1 && allowed() && available()
+    dst.cs == 1 && b.cs == 1 && active()
 }
 
 /// `dst[m × n] += a[m × k] · b[k × n]` with this kernel.
