@@ -14,11 +14,10 @@
 //! Also here: [`fma_peak_gflops`], this CPU's measured FP32 FMA throughput, the limit the
 //! benchmark's GFLOP/s are compared with.
 //!
-//! With [`super::tile`], this is the only module of the crate with `unsafe`: the call into
-//! `gemm` (whose API
-//! takes raw pointers; every bound is checked on the slices before the call) and the calls
-//! of the FMA loops and of the portable kernel's AVX2 build, compiled for a CPU feature (made
-//! only after detecting the feature).
+//! This module, [`super::tile`], `transpose` and `passes` are the only ones of the crate with
+//! `unsafe`; here: the call into `gemm` (whose API takes raw pointers; every bound is checked
+//! on the slices before the call) and the calls of the FMA loops and of the portable kernel's
+//! AVX2 build, compiled for a CPU feature (made only after detecting the feature).
 
 use std::sync::atomic::{AtomicU8, Ordering};
 

@@ -27,13 +27,16 @@
 
 pub mod gemm;
 pub mod op;
+mod passes;
 pub mod plan;
 mod scratch;
 pub mod tile;
+mod transpose;
 
 use rayon::prelude::*;
 
 use self::gemm::{GemmKernel, Mat, MatMut, Mnk, gemm_acc};
+use self::transpose::transpose;
 use crate::conv::same_padding;
 
 /// One tap that reads real samples: output positions `out_start..out_start + len` read
@@ -253,9 +256,7 @@ pub(crate) fn forward_rows(
         );
     }
     if relu {
-        for v in y.iter_mut() {
-            *v = v.max(0.0);
-        }
+        passes::relu_in_place(y);
     }
 }
 
@@ -325,15 +326,11 @@ pub fn backward(
             let yb = &y[b * ys..(b + 1) * ys];
             let dyb = &dy[b * ys..(b + 1) * ys];
             if relu {
-                for ((gv, &yv), &dv) in g.iter_mut().zip(yb).zip(dyb) {
-                    *gv = if yv > 0.0 { dv } else { 0.0 };
-                }
+                passes::relu_mask(&mut g, yb, dyb);
             } else {
                 g.copy_from_slice(dyb);
             }
-            for (acc, row) in db.iter_mut().zip(g.chunks_exact(dims.width)) {
-                *acc += row.iter().sum::<f32>();
-            }
+            transpose::add_row_sums(&g, dims.width, &mut db);
             let dxb = dx_chunk
                 .as_deref_mut()
                 .map(|dxc| (&wtt[..], &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs]));
@@ -371,16 +368,6 @@ pub fn backward(
 /// of the L1 cache.
 fn xt_stride(cin: usize) -> usize {
     cin + 4
-}
-
-/// `xt[t · stride + c] = x[c][t]`: `x` `[rows][cols]` row-major into `xt`, `cols` rows of
-/// `stride ≥ rows` (the padding is never read).
-fn transpose(x: &[f32], rows: usize, cols: usize, stride: usize, xt: &mut [f32]) {
-    for (r, row) in x.chunks_exact(cols).take(rows).enumerate() {
-        for (t, &v) in row.iter().enumerate() {
-            xt[t * stride + r] = v;
-        }
-    }
 }
 
 /// One sample's gradients, tap by tap over each tap's exact range:

@@ -141,6 +141,42 @@ unsafe fn run(
     (a, ars, acs): (*const f32, usize, usize),
     (b, ldb): (*const f32, usize),
 ) {
+    let chunks = k.div_ceil(K_BLOCK);
+    let kc = k.div_ceil(chunks.max(1)).max(1);
+    for k0 in (0..k).step_by(kc) {
+        // SAFETY: steps k0..k0 + kc ≤ k of a (columns) and b (rows), as the caller requires.
+        unsafe {
+            run_block(
+                Mnk {
+                    m,
+                    n,
+                    k: kc.min(k - k0),
+                },
+                (c, ldc),
+                (a.add(k0 * acs), ars, acs),
+                (b.add(k0 * ldb), ldb),
+            );
+        }
+    }
+}
+
+/// Steps of the inner dimension per pass over `dst` in [`run`]: a block of `b`, `K_BLOCK`
+/// rows × 24 columns (2-3 cache lines a row), stays in L1 while the row tiles of a group use
+/// it. Each output still adds its products in order, `p = 0, 1, …`: a pass stores the tile
+/// of `dst` that the next one loads.
+#[cfg(target_arch = "x86_64")]
+const K_BLOCK: usize = 64;
+
+/// [`run`] for one block of the inner dimension.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(unsafe_code)]
+unsafe fn run_block(
+    Mnk { m, n, k }: Mnk,
+    (c, ldc): (*mut f32, usize),
+    (a, ars, acs): (*const f32, usize, usize),
+    (b, ldb): (*const f32, usize),
+) {
     let group = (GROUP_FLOATS / k.max(1) / 12).max(1) * 12;
     for i0 in (0..m).step_by(group) {
         let i1 = (i0 + group).min(m);
