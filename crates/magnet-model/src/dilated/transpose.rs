@@ -18,16 +18,6 @@ use std::arch::x86_64::*;
 /// Block size (rows and columns) of the vector path.
 const B: usize = 8;
 
-/// Whether the vector path runs on this CPU: AVX, detected once and cached by std.
-fn vector_path() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
-}
-
 /// `xt[t · stride + r] = x[r · cols + t]`: `x` `[rows][cols]` row-major into `xt`, `cols`
 /// rows of `stride ≥ rows` floats (the padding is never written).
 ///
@@ -35,16 +25,16 @@ fn vector_path() -> bool {
 /// If `x` holds fewer than `rows · cols` floats, `stride < rows`, or `xt` is too short.
 pub(crate) fn transpose(x: &[f32], rows: usize, cols: usize, stride: usize, xt: &mut [f32]) {
     check(x, rows, cols, stride, xt);
-    if vector_path() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX, and `check` holds (see `transpose_avx`).
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX (just detected), and `check` holds (see `transpose_avx`).
         #[allow(unsafe_code)]
         unsafe {
-            transpose_avx(x, rows, cols, stride, xt);
-        }
-    } else {
-        transpose_portable(x, rows, cols, stride, xt, 0, 0);
+            transpose_avx(x, rows, cols, stride, xt)
+        };
+        return;
     }
+    transpose_portable(x, rows, cols, stride, xt, 0, 0);
 }
 
 fn check(x: &[f32], rows: usize, cols: usize, stride: usize, xt: &[f32]) {
@@ -91,18 +81,15 @@ pub(crate) fn add_row_sums(x: &[f32], cols: usize, acc: &mut [f32]) {
         "add_row_sums: x holds {} floats",
         x.len()
     );
-    let done = if vector_path() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX, and x holds the rows (checked above).
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX (just detected), and x holds the rows (checked above).
         #[allow(unsafe_code)]
         unsafe {
-            add_row_sums_avx(x, cols, acc)
+            done = add_row_sums_avx(x, cols, acc);
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        0
-    } else {
-        0
-    };
+    }
     for (a, row) in acc.iter_mut().zip(x.chunks_exact(cols.max(1))).skip(done) {
         *a += row[..cols].iter().sum::<f32>();
     }
