@@ -8,15 +8,18 @@
 //! RAYON_NUM_THREADS=2 cargo run --release -p magnet-model --example step_cost -- s 16,64
 //! ```
 //!
-//! Arguments: the network (`s` or `xl`, default `s`) and the batch sizes (default `16,64`).
+//! Arguments: the network (`s` or `xl`, default `s`), the batch sizes (default `16,64`) and
+//! the optimizer (`fused`, the trainer's `magnet_model::adam::FusedAdam`, default, or `burn`,
+//! burn's `AdamConfig`: the same bits, thirteen passes over each parameter).
 //! Each figure is the best of 35 steps after 5 warm-up steps, the batch sizes interleaved so
 //! that a machine whose speed drifts moves them alike. Inputs are constant (the cost of a step
 //! does not depend on the values). Run it alone on the machine.
 use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
+use magnet_model::adam::FusedAdam;
 use magnet_model::bench::MagNetArch;
 use magnet_model::conv::ConvImpl;
 
@@ -48,7 +51,11 @@ fn main() -> Result<(), String> {
     let device = Device::flex().autodiff();
     device.seed(0);
     let mut slot = Some(arch.init(2, ConvImpl::Dilated, &device));
-    let mut optim = AdamConfig::new().init();
+    let mut optim: ModuleOptimizer = match args.get(2).map_or("fused", String::as_str) {
+        "fused" => FusedAdam::new(None).init(),
+        "burn" => AdamConfig::new().init(),
+        other => return Err(format!("unknown optimizer {other:?} (fused or burn)")),
+    };
     let data: Vec<_> = batches
         .iter()
         .map(|&b| {

@@ -22,7 +22,7 @@
 
 use std::time::Instant;
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -208,7 +208,7 @@ pub fn bench_magnet(
 
     let x64 = random_tensor([64, channels, window], &mut rng, &device);
     let y64 = random_tensor([64, 2], &mut rng, &device);
-    let mut optim = AdamConfig::new().init();
+    let mut optim = crate::adam::FusedAdam::new(None).init();
     let mut slot = Some(model);
     let step = median_call_seconds(seconds, warmup, || {
         if let Some(m) = slot.take() {
@@ -422,7 +422,7 @@ mod tests {
                 });
                 let x = random_tensor([64, 2, 200], &mut rng, &device);
                 let y = random_tensor([64, 2], &mut rng, &device);
-                let mut optim = AdamConfig::new().init();
+                let mut optim = crate::adam::FusedAdam::new(None).init();
                 let mut slot = Some(model);
                 let step = mean_call_cpu_seconds(2.0, || {
                     if let Some(m) = slot.take() {

@@ -53,6 +53,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod adam;
 pub mod artifact;
 pub mod baselines;
 pub mod bench;

@@ -20,7 +20,7 @@ use std::path::Path;
 
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -224,7 +224,7 @@ fn train_head(
         rho_inverse(constant[2]) as f32,
     ];
     head.bias = Some(Param::from_data(TensorData::new(b0.to_vec(), [3]), &device));
-    let mut optim: ModuleOptimizer = AdamConfig::new().init();
+    let mut optim: ModuleOptimizer = crate::adam::FusedAdam::new(None).init();
     for _ in 0..cfg.steps {
         let o = head.forward(x.clone()); // [n, 3]
         let a = o.clone().slice([0..n, 0..1]);

@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use magcore::normalize::Normalizer;
 use magcore::pipeline::Pipeline;
@@ -21,6 +20,7 @@ use super::config::{EpochReport, Loss, TrainConfig, TrainOutcome, ValidTrainConf
 use super::epoch_seed;
 use super::schedule::LrState;
 use super::warm_start::starting_point;
+use crate::adam::FusedAdam;
 use crate::artifact::{self, ArtifactConfig, write_json};
 use crate::error::{ModelError, Result};
 use crate::network::{Network, NetworkConfig};
@@ -333,11 +333,8 @@ impl Run<'_> {
     /// (a fresh start removes an old `metrics.jsonl`).
     fn start(&self, resolved: &TrainConfig, device: &Device) -> Result<Progress> {
         let p = self.p;
-        let mut adam = AdamConfig::new();
-        if p.weight_decay > 0.0 {
-            adam = adam.with_weight_decay(Some(WeightDecayConfig::new(p.weight_decay as f32)));
-        }
-        let optim: ModuleOptimizer = adam.init();
+        let decay = (p.weight_decay > 0.0).then_some(p.weight_decay as f32);
+        let optim: ModuleOptimizer = FusedAdam::new(decay).init();
         let model = match &self.init_weights {
             Some(w) => artifact::network_from_bytes(
                 &self.network,
