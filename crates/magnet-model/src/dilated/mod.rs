@@ -316,10 +316,12 @@ pub fn backward(
     let work = |c: usize, dx_chunk: Option<&mut [f32]>| -> (Vec<f32>, Vec<f32>) {
         let b0 = c * chunk;
         let b1 = (b0 + chunk).min(dims.batch);
-        let mut dwt = scratch::zeroed(taps.len() * tap_size);
+        // Each tap's block of dwt is zeroed just before the chunk's first sample adds to it
+        // (sample_grads), while it is in cache; g and xt are written whole before each use.
+        let mut dwt = scratch::reused(taps.len() * tap_size);
         let mut db = vec![0.0f32; dims.cout];
-        let mut g = scratch::zeroed(ys);
-        let mut xt = scratch::zeroed(dims.width * xt_stride(dims.cin));
+        let mut g = scratch::reused(ys);
+        let mut xt = scratch::reused(dims.width * xt_stride(dims.cin));
         let mut dx_chunk = dx_chunk;
         for b in b0..b1 {
             let xb = &x[b * xs..(b + 1) * xs];
@@ -335,7 +337,8 @@ pub fn backward(
                 .as_deref_mut()
                 .map(|dxc| (&wtt[..], &mut dxc[(b - b0) * xs..(b - b0 + 1) * xs]));
             transpose(xb, dims.cin, dims.width, xt_stride(dims.cin), &mut xt);
-            sample_grads(kernel, &dims, &taps, (&g, &xt), &mut dwt, dxb);
+            let fresh = b == b0;
+            sample_grads(kernel, &dims, &taps, (&g, &xt), (&mut dwt, fresh), dxb);
         }
         scratch::give(g);
         scratch::give(xt);
@@ -375,13 +378,14 @@ fn xt_stride(cin: usize) -> usize {
 /// `[W][cin]` with rows of [`xt_stride`], so the product's right operand has contiguous rows)
 /// and, when `dx` is given as (the transposed tap-major weight `[tap][cin][cout]`, this
 /// sample's input gradient),
-/// `dx[:, in] += W_tᵀ · g[:, out]`.
+/// `dx[:, in] += W_tᵀ · g[:, out]`. When `fresh` (the chunk's first sample), each tap's
+/// block of `dwt` is set to zero first, whatever it held.
 fn sample_grads(
     kernel: GemmKernel,
     dims: &ConvDims,
     taps: &[Tap],
     (g, xt): (&[f32], &[f32]),
-    dwt: &mut [f32],
+    (dwt, fresh): (&mut [f32], bool),
     mut dx: Option<(&[f32], &mut [f32])>,
 ) {
     let tap_size = dims.cout * dims.cin;
@@ -395,6 +399,9 @@ fn sample_grads(
             gemm_acc(kernel, size, dst, wt_t, g_out);
         }
         let size = Mnk::new(dims.cout, dims.cin, tap.len);
+        if fresh {
+            dwt[tap_range.clone()].fill(0.0);
+        }
         let dst = MatMut::new(&mut dwt[tap_range], dims.cin, 1);
         let stride = xt_stride(dims.cin);
         let x_in = Mat::new(&xt[tap.in_start * stride..], stride, 1);
@@ -412,13 +419,27 @@ fn sum_partials(
     /// Elements of the weight gradient summed per parallel task.
     const SPAN: usize = 1 << 14;
     let tap_size = dims.cout * dims.cin;
-    let mut dwt = scratch::zeroed(taps.len() * tap_size);
+    // (No partials only for an empty batch: then the gradient is zero.)
+    let mut dwt = if partials.is_empty() {
+        scratch::zeroed(taps.len() * tap_size)
+    } else {
+        scratch::reused(taps.len() * tap_size)
+    };
     let mut bias = vec![0.0f32; dims.cout];
-    // Every element adds the chunks' partials in chunk order, whichever thread sums its span.
+    // Every element adds the chunks' partials in chunk order to zero, whichever thread sums
+    // its span: `0.0 + p₀` written first (not p₀ itself: the sum turns a −0.0 into +0.0),
+    // then `+ p₁`, `+ p₂`, ….
     dwt.par_chunks_mut(SPAN).enumerate().for_each(|(s, out)| {
-        for (pw, _) in partials {
-            for (a, v) in out.iter_mut().zip(&pw[s * SPAN..]) {
-                *a += v;
+        for (c, (pw, _)) in partials.iter().enumerate() {
+            let part = &pw[s * SPAN..];
+            if c == 0 {
+                for (a, v) in out.iter_mut().zip(part) {
+                    *a = 0.0 + v;
+                }
+            } else {
+                for (a, v) in out.iter_mut().zip(part) {
+                    *a += v;
+                }
             }
         }
     });
@@ -594,6 +615,36 @@ mod tests {
         check("db", &all, &g.bias, &|i, e| {
             loss(&x, &w, &with(&bias, i, e))
         });
+    }
+
+    #[test]
+    fn reused_buffers_holding_nan_do_not_leak_into_the_gradients() {
+        // The backward takes its partial sums, masked gradients and transposes from the
+        // scratch pool without zeroing them; fill the pool with NaN and run it again.
+        let dims = ConvDims::of_shapes([5, 16, 60], [24, 16, 7], 2);
+        let (x, w, bias, dy) = problem(dims, 21);
+        let run = || {
+            let mut y = vec![0.0f32; dims.y_len()];
+            forward(gemm_kernel(), dims, &x, &w, &bias, true, &mut y);
+            backward(gemm_kernel(), dims, &x, &w, &y, &dy, true, true)
+        };
+        let clean = run();
+        for len in [100, 1_000, 10_000, 100_000] {
+            for _ in 0..4 {
+                scratch::give(vec![f32::NAN; len]);
+            }
+        }
+        let again = run();
+        let bits = |g: &ConvGrads| -> Vec<u32> {
+            let dx = g.x.as_deref().unwrap_or_default();
+            [dx, &g.weight, &g.bias]
+                .concat()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert!(again.weight.iter().all(|v| v.is_finite()));
+        assert_eq!(bits(&clean), bits(&again));
     }
 
     #[test]

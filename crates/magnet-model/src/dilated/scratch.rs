@@ -16,6 +16,15 @@ static FREE: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
 
 /// A buffer of `len` zeros, reusing a freed one when one is large enough.
 pub(crate) fn zeroed(len: usize) -> Vec<f32> {
+    let mut v = reused(len);
+    v.fill(0.0);
+    v
+}
+
+/// A buffer of `len` floats whose values are unspecified (a freed buffer's old values, or
+/// zeros): for a caller that writes every element before it reads it, which saves the
+/// pass over memory that [`zeroed`] makes.
+pub(crate) fn reused(len: usize) -> Vec<f32> {
     let reused = FREE.lock().ok().and_then(|mut free| {
         // The smallest buffer that fits, so large ones stay for large requests.
         let best = free
@@ -28,7 +37,7 @@ pub(crate) fn zeroed(len: usize) -> Vec<f32> {
     });
     match reused {
         Some(mut v) => {
-            v.clear();
+            v.truncate(len);
             v.resize(len, 0.0);
             v
         }
@@ -59,5 +68,11 @@ mod tests {
         assert_eq!(w.len(), 600);
         assert!(w.iter().all(|&x| x == 0.0));
         give(w);
+        // A reused buffer has the length asked for, whatever its old values.
+        let mut r = reused(700);
+        assert_eq!(r.len(), 700);
+        r.iter_mut().for_each(|x| *x = 1.0);
+        give(r);
+        assert!(zeroed(700).iter().all(|&x| x == 0.0));
     }
 }
