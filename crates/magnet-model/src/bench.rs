@@ -110,9 +110,9 @@ pub struct BenchReport {
     pub train_b64_useful_gflops: f64,
     /// Measured FP32 FMA peak of this CPU on `threads` threads (GFLOP/s).
     pub fma_peak_gflops: f64,
-    /// SIMD level the matrix kernels use ("avx2+fma tile" for our own kernel of the dilated
-    /// convolution, else the `gemm` crate's "avx512f", "avx2+fma", ...; "portable" when
-    /// forced).
+    /// SIMD level the matrix kernels use ("avx512f tile" or "avx2+fma tile" for our own
+    /// kernel of the dilated convolution at its width on this CPU, else the `gemm` crate's
+    /// "avx512f", "avx2+fma", ...; "portable" when forced).
     pub simd: String,
 }
 
@@ -229,7 +229,12 @@ pub fn bench_magnet(
     let simd = match crate::dilated::gemm::gemm_kernel() {
         _ if numerics == Numerics::Reproducible => "portable",
         crate::dilated::gemm::GemmKernel::Portable if imp == ConvImpl::Dilated => "portable",
-        _ if imp == ConvImpl::Dilated && crate::dilated::tile::active() => "avx2+fma tile",
+        _ if imp == ConvImpl::Dilated && crate::dilated::tile::active() => {
+            match crate::dilated::tile::isa() {
+                Some("avx512f") => "avx512f tile",
+                _ => "avx2+fma tile",
+            }
+        }
         _ => crate::dilated::gemm::simd_level(),
     };
     BenchReport {
