@@ -2,7 +2,7 @@
 //! [`super::gemm::GemmKernel::Simd`] where the CPU has AVX2 and FMA (detected at run time) and
 //! the destination's and the right operand's rows are contiguous, which is every product of
 //! the dilated convolution. Where the CPU also has AVX-512F, the same tiles run on 16-lane
-//! vectors ([`avx512`]); the AVX2 tiles are in [`avx2`], the blocking both share is here.
+//! vectors (`avx512.rs`); the AVX2 tiles are in `avx2.rs`, the blocking both share is here.
 //!
 //! Written by hand because the shapes are the convolution's, not a general GEMM's: `dst[m × n]
 //! += a[m × k] · b[k × n]` with `n` the time axis (about 200, rarely a multiple of the `gemm`
