@@ -131,11 +131,17 @@ pub fn active() -> bool {
 /// The vector width the kernel runs at in this process: "avx512f" (AVX-512 available and
 /// not switched off), else "avx2+fma"; `None` when the kernel is not [`active`].
 pub fn isa() -> Option<&'static str> {
-    match (active(), avx512_available() && WIDE.get()) {
+    match (active(), wide()) {
         (false, _) => None,
         (true, true) => Some("avx512f"),
         (true, false) => Some("avx2+fma"),
     }
+}
+
+/// Whether the products run on the AVX-512 tiles: the CPU has them and they are not switched
+/// off.
+fn wide() -> bool {
+    avx512_available() && WIDE.get()
 }
 
 /// Whether [`gemm_acc`] takes this product: allowed, available, and rows of `dst` and `b`
@@ -152,7 +158,7 @@ pub(crate) fn gemm_acc(size: Mnk, dst: MatMut<'_>, a: Mat<'_>, b: Mat<'_>) {
     debug_assert!(dst.cs == 1 && b.cs == 1 && available());
     #[cfg(target_arch = "x86_64")]
     {
-        if avx512_available() && WIDE.get() {
+        if wide() {
             product::<avx512::Avx512>(size, dst, a, b);
         } else {
             product::<Avx2>(size, dst, a, b);
