@@ -11,8 +11,9 @@
 //! Arguments: the network (`s` or `xl`, default `s`), the batch sizes (default `16,64`) and
 //! the optimizer (`fused`, the trainer's `magnet_model::adam::FusedAdam`, default, or `burn`,
 //! burn's `AdamConfig`: the same bits, thirteen passes over each parameter).
-//! Each figure is the best of 35 steps after 5 warm-up steps, the batch sizes interleaved so
-//! that a machine whose speed drifts moves them alike. Inputs are constant (the cost of a step
+//! Each figure is the best of 35 steps after 5 warm-up steps (and, last, the whole step's
+//! median over them: on a VM whose speed jumps the two can lie 20-30 % apart on two threads),
+//! the batch sizes interleaved so that a machine whose speed drifts moves them alike. Inputs are constant (the cost of a step
 //! does not depend on the values). Run it alone on the machine.
 use std::time::Instant;
 
@@ -65,8 +66,10 @@ fn main() -> Result<(), String> {
         .collect();
     // Per batch size: best seconds of (forward + loss, backward, Adam, whole step).
     let mut best = vec![[f64::MAX; 4]; batches.len()];
+    // Per batch size: every timed step's seconds, for the median.
+    let mut steps = vec![Vec::new(); batches.len()];
     for rep in 0..40 {
-        for ((x, y), b) in data.iter().zip(best.iter_mut()) {
+        for (((x, y), b), all) in data.iter().zip(best.iter_mut()).zip(steps.iter_mut()) {
             let Some(m) = slot.take() else { break };
             let t0 = Instant::now();
             let loss = (m.forward(x.clone()) - y.clone()).abs().mean();
@@ -77,6 +80,7 @@ fn main() -> Result<(), String> {
             slot = Some(optim.step(1e-3, m, grads));
             let t3 = Instant::now();
             if rep >= 5 {
+                all.push((t3 - t0).as_secs_f64());
                 for (slot, t) in b.iter_mut().zip([t1 - t0, t2 - t1, t3 - t2, t3 - t0]) {
                     *slot = slot.min(t.as_secs_f64());
                 }
@@ -88,15 +92,17 @@ fn main() -> Result<(), String> {
         "MagNet{}, {threads} thread(s): ms per step (ms per window)",
         model.to_uppercase()
     );
-    for (b, t) in batches.iter().zip(&best) {
+    for ((b, t), all) in batches.iter().zip(&best).zip(&mut steps) {
         let ms = |s: f64| s * 1e3;
+        all.sort_by(f64::total_cmp);
         println!(
-            "batch {b:>4}: forward {:7.2}, backward {:7.2}, Adam {:5.2}, step {:7.2} ({:.3} a window)",
+            "batch {b:>4}: forward {:7.2}, backward {:7.2}, Adam {:5.2}, step {:7.2} ({:.3} a window); median step {:7.2}",
             ms(t[0]),
             ms(t[1]),
             ms(t[2]),
             ms(t[3]),
-            ms(t[3]) / *b as f64
+            ms(t[3]) / *b as f64,
+            ms(all[all.len() / 2])
         );
     }
     if let Some(m) = slot {
