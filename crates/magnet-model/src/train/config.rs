@@ -71,10 +71,11 @@ impl std::str::FromStr for ValRotation {
 // help text and its resolved jobs) all read these.
 impl TrainConfig {
     /// Maximum number of epochs. With averaged weights ([`Self::DEFAULT_EMA`]) the
-    /// validation error falls smoothly and a run seldom stops early: 30 epochs of batch 16
-    /// reach the validation error that 60 epochs of batch 64 without averaging reached
-    /// (docs/results.md, section 4b).
-    pub const DEFAULT_EPOCHS: usize = 30;
+    /// validation error falls smoothly and a run seldom stops early: batch 16 reaches the
+    /// validation error that 60 epochs of batch 64 without averaging reached in about half
+    /// the passes, and keeps improving past epoch 30 (seeds 0-2 of the main job: the best
+    /// validation error at epochs 38, 32 and 35 of 45; docs/results.md, section 4c).
+    pub const DEFAULT_EPOCHS: usize = 40;
     /// Windows per batch: 16 (four times the optimizer steps per epoch of 64, at about 11 %
     /// more time per window on 2 threads).
     pub const DEFAULT_BATCH_SIZE: usize = 16;
@@ -253,7 +254,7 @@ impl TrainConfig {
     /// ```
     /// use magnet_model::{Arch, train::TrainConfig};
     /// let cfg = TrainConfig::new(Arch::S);
-    /// assert_eq!((cfg.epochs, cfg.window.len, cfg.window.stride), (30, 200, 20));
+    /// assert_eq!((cfg.epochs, cfg.window.len, cfg.window.stride), (40, 200, 20));
     /// assert_eq!((cfg.batch_size, cfg.ema), (16, Some(0.999)));
     /// assert_eq!(cfg.schedule.to_string(), "plateau:0.5:4:0.00001");
     /// let short = TrainConfig { epochs: 2, min_epochs: 0, ..TrainConfig::new(Arch::S) };
