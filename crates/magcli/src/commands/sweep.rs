@@ -23,7 +23,8 @@
 //! runs each as a task of one Slurm job array. Both run the same unit code, which writes its
 //! result to `DIR/units/<network>.json`; the rows are then merged into the same files.
 //! Trained models are cached under `DIR/models/<config hash>/`, unit results and finished rows
-//! of DIR/sweep.csv are kept, so an interrupted sweep resumes where it stopped; a training
+//! of DIR/sweep.csv are kept, so an interrupted sweep resumes where it stopped (with the
+//! settings and data its `run.json` records: [`record`] refuses others); a training
 //! cut by Ctrl-C (or killed by Slurm) resumes from its checkpoint and is never taken for a
 //! finished model.
 use std::collections::BTreeMap;
@@ -51,6 +52,7 @@ use crate::rundir;
 use crate::settings::TrainSettings;
 
 mod grid;
+mod record;
 mod report;
 mod slurm;
 mod unit;
@@ -402,6 +404,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         )));
     }
     let mut sweep = Sweep::open(base, &a.out, a.warm_start)?;
+    record::check(&a.out, &sweep.base, &sweep.loaded.fingerprint)?;
     std::fs::create_dir_all(&a.out)?;
     rundir::write_record(
         &a.out,

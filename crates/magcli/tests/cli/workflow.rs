@@ -712,6 +712,23 @@ fn small_sweep_writes_csv_thresholds_and_plots() {
         serde_json::from_str(&std::fs::read_to_string(out.join("threshold.json")).unwrap())
             .unwrap();
     assert_eq!(again["thresholds"], t["thresholds"]);
+    // Another recipe into the same folder is refused (its rows would stay beside the new
+    // ones), naming the setting, and leaves the record and the rows as they were.
+    let record = std::fs::read(out.join("run.json")).unwrap();
+    magcli()
+        .args(["sweep", "--building", "sim-csl", "--sigmas", "0,10"])
+        .args(["--scenarios", "test", "--epochs", "2", "--config"])
+        .arg(tiny_config(shared_dir()))
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("run.json"))
+        .stderr(predicates::str::contains(
+            "train.epochs is 1 there and 2 now",
+        ));
+    assert!(std::fs::read(out.join("run.json")).unwrap() == record);
+    assert_eq!(std::fs::read_to_string(out.join("sweep.csv")).unwrap(), csv);
     // Trained one at a time on all cores, from nothing: the same numbers as two at a time.
     assert_eq!(
         small_sweep(&shared_dir().join("sweep-serial"), "test,fix", "1"),
