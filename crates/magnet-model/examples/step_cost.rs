@@ -13,8 +13,9 @@
 //! burn's `AdamConfig`: the same bits, thirteen passes over each parameter).
 //! Each figure is the best of 35 steps after 5 warm-up steps (and, last, the whole step's
 //! median over them: on a VM whose speed jumps the two can lie 20-30 % apart on two threads),
-//! the batch sizes interleaved so that a machine whose speed drifts moves them alike. Inputs are constant (the cost of a step
-//! does not depend on the values). Run it alone on the machine.
+//! the batch sizes interleaved so that a machine whose speed drifts moves them alike. Inputs
+//! are constant (the cost of a step does not depend on the values). Run it alone on the
+//! machine.
 use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, Param};

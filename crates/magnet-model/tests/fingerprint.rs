@@ -18,17 +18,10 @@ mod common;
 
 use common::three_adam_steps as trained;
 use magnet_model::Numerics;
-use sha2::{Digest, Sha256};
+use magnet_model::artifact::sha256_hex;
 
 /// SHA-256 of [`trained`]`(Numerics::Reproducible)`'s weights file, on every x86-64 CPU.
 const REPRODUCIBLE: &str = "bca74c99aee788b496d051865c26cc85473b5f78d776e27eaf3907742fbe88ee";
-
-fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
 
 /// The instruction sets that choose the kernels at run time, as this CPU reports them.
 fn cpu() -> String {
